@@ -5,7 +5,9 @@
 
 Medians over --repeats iterations after one warm-up (which compiles Dr.Jit's kernels).
 cholespy_solve_s solves the same system with cholespy, the solver the Large Steps authors ship,
-for comparison only (it is not a dependency of the package).
+for comparison only (it is not a dependency of the package). The benchmark's grid starts flat
+(the default zero VDM), which the package solves spectrally (`solver`); spike_solve_s and
+spike_cholespy_solve_s time the general, factorised path on the spike pattern's Laplacian.
 
 --guidance sd21 adds the SE-SDS stage (VAE encode, UNet with CFG, VAE backward) with modules
 of Stable Diffusion 2.1-base's size holding random weights (the cost does not depend on the
@@ -22,12 +24,15 @@ import numpy as np
 import torch
 
 from vdm_mitsuba.config import OptimConfig, RenderConfig
-from vdm_mitsuba.grid import rest_positions
+from vdm_mitsuba.grid import border_mask, grid_faces, rest_positions, vdm_to_vertices
+from vdm_mitsuba.initial import spike_vdm
 from vdm_mitsuba.loop import Optimisation
 from vdm_mitsuba.render import sample_cameras
+from vdm_mitsuba.sobolev import mesh_laplacian, sobolev_solver
 
 
 def cholespy_solver(solver):
+    """A cholespy solve of ``solver``'s free block (benchmark only)."""
     from cholespy import CholeskySolverF, MatrixType
 
     m = solver.free_block.tocoo()
@@ -144,12 +149,22 @@ def main():
     chol = cholespy_solver(run.solver)
     rhs_torch = torch.from_numpy(rhs)
     cholespy_solve = timed(lambda: chol(rhs_torch), args.repeats)
+    spike = vdm_to_vertices(spike_vdm(args.resolution))
+    spike_solver = sobolev_solver(mesh_laplacian("cotangent", spike, grid_faces(args.resolution)), run.optim.lam,
+                                  border_mask(args.resolution), args.resolution)
+    spike_solve = timed(lambda: spike_solver.solve(rhs), args.repeats)
+    spike_chol = cholespy_solver(spike_solver)
+    spike_cholespy_solve = timed(lambda: spike_chol(rhs_torch), args.repeats)
     result = {
         "resolution": args.resolution, "render_resolution": args.render_res, "views": args.views,
         "render_forward_s": round(render_forward, 4),
         "render_backward_s": round(render_total - render_forward, 4),
+        "solver": type(run.solver).__name__,
         "solve_s": round(solve, 4),
         "cholespy_solve_s": round(cholespy_solve, 4),
+        "spike_solver": type(spike_solver).__name__,
+        "spike_solve_s": round(spike_solve, 4),
+        "spike_cholespy_solve_s": round(spike_cholespy_solve, 4),
         "iteration_s": round(iteration, 4),
         "peak_rss_mb": round(peak_rss_mb, 1),
     }

@@ -4,8 +4,8 @@ import pytest
 
 from vdm_mitsuba.adam import AdamState, uniform_adam
 from vdm_mitsuba.grid import border_mask, grid_faces, rest_positions
-from vdm_mitsuba.sobolev import (SobolevSolver, combinatorial_laplacian, cotangent_laplacian,
-                                 grid_nested_dissection)
+from vdm_mitsuba.sobolev import (FactorisedSolver, SpectralSolver, combinatorial_laplacian, cotangent_laplacian,
+                                 grid_nested_dissection, mesh_laplacian, sobolev_solver)
 
 
 def bumpy_grid(resolution, seed=0):
@@ -68,7 +68,7 @@ def test_round_trip_and_solve_residual(laplacian):
     v, f = bumpy_grid(resolution, seed=1)
     L = cotangent_laplacian(v, f) if laplacian == "cotangent" else combinatorial_laplacian(f, len(v))
     pinned = border_mask(resolution)
-    solver = SobolevSolver(L, 15.0, pinned, grid_nested_dissection(resolution))
+    solver = FactorisedSolver(L, 15.0, pinned, grid_nested_dissection(resolution))
     v = v.astype(np.float32)
     back = solver.from_differential(solver.to_differential(v), v * 0 + v * pinned[:, None])
     np.testing.assert_allclose(back, v, atol=2e-5)
@@ -81,11 +81,49 @@ def test_round_trip_and_solve_residual(laplacian):
     np.testing.assert_allclose(x, np.linalg.solve(dense[np.ix_(solver.free, solver.free)], b), atol=1e-4)
 
 
+@pytest.mark.parametrize("resolution", [8, 23])
+def test_spectral_solve_equals_the_factorised_one_on_the_flat_grid(resolution):
+    v, f = rest_positions(resolution), grid_faces(resolution)
+    L = cotangent_laplacian(v, f)
+    pinned = border_mask(resolution)
+    spectral = SpectralSolver(L, 15.0, resolution)
+    factorised = FactorisedSolver(L, 15.0, pinned)
+    assert np.array_equal(spectral.free, factorised.free), "both in row-major order without an elimination order"
+    b = np.random.default_rng(3).normal(size=(len(spectral.free), 3)).astype(np.float32)
+    x = spectral.solve(b)
+    assert x.shape == b.shape and x.dtype == np.float32
+    assert np.abs(spectral.free_block @ x - b).max() / np.abs(b).max() < 1e-5
+    np.testing.assert_allclose(x, factorised.solve(b), atol=1e-5)
+
+    displaced = v.copy()
+    displaced[~pinned] += np.random.default_rng(4).normal(0, 0.05, (len(spectral.free), 3)).astype(np.float32)
+    back = spectral.from_differential(spectral.to_differential(displaced), v)
+    np.testing.assert_allclose(back, displaced, atol=1e-5)
+
+
+def test_the_spectral_solver_is_chosen_only_for_the_flat_grid_with_its_border_pinned():
+    r = 12
+    flat, f = rest_positions(r), grid_faces(r)
+    bumpy = bumpy_grid(r)[0]
+    border = border_mask(r)
+    masked = border.copy()
+    masked[5 * r + 5] = True
+
+    def chosen(laplacian, lam=15.0, pinned=border):
+        return type(sobolev_solver(laplacian, lam, pinned, r))
+
+    assert chosen(mesh_laplacian("cotangent", flat, f)) is SpectralSolver
+    assert chosen(mesh_laplacian("cotangent", bumpy, f)) is FactorisedSolver
+    assert chosen(mesh_laplacian("combinatorial", flat, f)) is FactorisedSolver, "its diagonal edges count"
+    assert chosen(mesh_laplacian("cotangent", flat, f), pinned=masked) is FactorisedSolver
+    assert chosen(mesh_laplacian("cotangent", flat, f), lam=0.0) is FactorisedSolver
+
+
 def test_pinned_vertices_never_move():
     resolution = 12
     v, f = bumpy_grid(resolution)
     v = v.astype(np.float32)
-    solver = SobolevSolver(combinatorial_laplacian(f, len(v)), 15.0, border_mask(resolution))
+    solver = FactorisedSolver(combinatorial_laplacian(f, len(v)), 15.0, border_mask(resolution))
     moved = solver.from_differential(solver.to_differential(v) + 1.0, v)
     assert np.array_equal(moved[border_mask(resolution)], v[border_mask(resolution)])
     assert np.abs(moved[~border_mask(resolution)] - v[~border_mask(resolution)]).min() > 0

@@ -9,7 +9,7 @@ from .adam import AdamState, uniform_adam
 from .config import OptimConfig, RenderConfig
 from .grid import border_mask, grid_faces, vertices_to_vdm
 from .render import NormalRenderer, sample_cameras
-from .sobolev import SobolevSolver, grid_nested_dissection, mesh_laplacian
+from .sobolev import SobolevSolver, mesh_laplacian, sobolev_solver
 from .vdm import zero_border
 
 
@@ -83,7 +83,7 @@ class Optimisation:
         pinned = border_mask(self.resolution)
         if masked:
             pinned = pinned | (self.mask <= 0)
-        return SobolevSolver(self.laplacian, self.optim.lam, pinned, grid_nested_dissection(self.resolution))
+        return sobolev_solver(self.laplacian, self.optim.lam, pinned, self.resolution)
 
     def _release_mask(self) -> None:
         """Ends the mask's hold: re-factorise with the border pinned only, carry u and Adam over."""

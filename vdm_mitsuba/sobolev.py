@@ -12,6 +12,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy import fft
+
+from .grid import border_mask
 
 
 def edges(faces: np.ndarray) -> np.ndarray:
@@ -75,11 +78,12 @@ def grid_nested_dissection(resolution: int) -> np.ndarray:
 
 
 class SobolevSolver:
-    """(I + lambda L) on the free vertices, factorised once (SuperLU), solved every iteration.
+    """(I + lambda L) restricted to the free vertices: the maps between positions and u.
 
     laplacian : (n, n) sparse Laplacian of the initial mesh.
     pinned    : (n,) bool, vertices held where they are.
-    order     : optional (n,) elimination order (e.g. grid_nested_dissection); default MMD.
+    order     : optional (n,) order of the unknowns; ``free`` lists the free vertices in it.
+    Subclasses provide ``solve``.
     """
 
     def __init__(self, laplacian: sp.spmatrix, lam: float, pinned: np.ndarray, order: np.ndarray | None = None):
@@ -90,22 +94,14 @@ class SobolevSolver:
         if order is not None:
             is_free = np.zeros(n, bool)
             is_free[self.free] = True
-            self.free = order[is_free[order]]  # free vertices in elimination order
+            self.free = order[is_free[order]]
         system = (sp.identity(n, format="csr") + self.lam * laplacian).tocsr()
         self.coupling = system[self.free][:, self.pinned]
         self.free_block = system[self.free][:, self.free].tocsc()
-        self.lu = spla.splu(self.free_block.astype(np.float32), permc_spec="NATURAL" if order is not None else "MMD_AT_PLUS_A",
-                            diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-        self._pool = ThreadPoolExecutor(2) if (os.cpu_count() or 1) > 1 else None
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """(I + lambda L)_FF^-1 b for b (F, 3), free vertices in ``self.free`` order."""
-        b = np.asarray(b, np.float32)
-        if self._pool is None or b.ndim == 1 or b.shape[1] < 2:
-            return self.lu.solve(b)
-        # SuperLU releases the GIL: the x and y columns on one core, z on the other.
-        parts = self._pool.map(lambda cols: self.lu.solve(np.ascontiguousarray(b[:, cols])), [slice(0, 2), slice(2, None)])
-        return np.concatenate(list(parts), axis=1)
+        raise NotImplementedError
 
     def to_differential(self, v: np.ndarray) -> np.ndarray:
         """u_F = (I + lambda L)_F. v for all positions v (n, 3) -> (F, 3)."""
@@ -116,3 +112,68 @@ class SobolevSolver:
         out = np.array(v, np.float32)
         out[self.free] = self.solve(u - self.coupling @ v[self.pinned])
         return out
+
+
+class FactorisedSolver(SobolevSolver):
+    """Any mesh and pinned set: factorised once (SuperLU, float32), solved every iteration.
+
+    order : optional (n,) elimination order (e.g. grid_nested_dissection); default MMD.
+    """
+
+    def __init__(self, laplacian: sp.spmatrix, lam: float, pinned: np.ndarray, order: np.ndarray | None = None):
+        super().__init__(laplacian, lam, pinned, order)
+        self.lu = spla.splu(self.free_block.astype(np.float32), permc_spec="NATURAL" if order is not None else "MMD_AT_PLUS_A",
+                            diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        self._pool = ThreadPoolExecutor(2) if (os.cpu_count() or 1) > 1 else None
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        b = np.asarray(b, np.float32)
+        if self._pool is None or b.ndim == 1 or b.shape[1] < 2:
+            return self.lu.solve(b)
+        # SuperLU releases the GIL: the x and y columns on one core, z on the other.
+        parts = self._pool.map(lambda cols: self.lu.solve(np.ascontiguousarray(b[:, cols])), [slice(0, 2), slice(2, None)])
+        return np.concatenate(list(parts), axis=1)
+
+
+class SpectralSolver(SobolevSolver):
+    """The flat grid with its border pinned, exactly: (I + lambda L)_FF is then the 5-point stencil
+    1 + 4 lambda, -lambda on the (R-2)^2 interior, which the 2-D sine transform (DST-I) diagonalises,
+    so a solve is two transforms and a division; no factorisation. Free vertices in row-major order.
+    """
+
+    def __init__(self, laplacian: sp.spmatrix, lam: float, resolution: int):
+        super().__init__(laplacian, lam, border_mask(resolution))
+        m = resolution - 2
+        stencil = 2 - 2 * np.cos(np.pi * np.arange(1, m + 1) / (m + 1))  # eigenvalues of tridiag(-1, 2, -1)
+        self.shape = (m, m)
+        self.eigenvalues = (1 + self.lam * (stencil[:, None] + stencil[None, :])).astype(np.float32)
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        b = np.asarray(b, np.float32)
+        channels = np.ascontiguousarray(b.reshape(*self.shape, -1).transpose(2, 0, 1))
+        workers = os.cpu_count() or 1
+        c = fft.dstn(channels, type=1, axes=(1, 2), workers=workers, overwrite_x=True)
+        c /= self.eigenvalues
+        x = fft.idstn(c, type=1, axes=(1, 2), workers=workers, overwrite_x=True)
+        return np.ascontiguousarray(x.transpose(1, 2, 0)).reshape(b.shape)
+
+
+def is_flat_grid_system(laplacian: sp.spmatrix, resolution: int, pinned: np.ndarray) -> bool:
+    """Whether ``laplacian`` on the grid's interior is the 5-point stencil and exactly the border
+    is pinned: the cotangent Laplacian of the flat grid (zero initial VDM, no region mask)."""
+    if not np.array_equal(pinned, border_mask(resolution)):
+        return False
+    m = resolution - 2
+    second_difference = sp.diags([-1.0, 2.0, -1.0], [-1, 0, 1], shape=(m, m))
+    five_point = sp.kron(second_difference, sp.identity(m)) + sp.kron(sp.identity(m), second_difference)
+    interior = np.flatnonzero(~pinned)
+    deviation = abs(laplacian.tocsr()[interior][:, interior] - five_point)
+    return deviation.nnz == 0 or deviation.max() <= 1e-6
+
+
+def sobolev_solver(laplacian: sp.spmatrix, lam: float, pinned: np.ndarray, resolution: int) -> SobolevSolver:
+    """The fastest exact solver of the grid's (I + lambda L): spectral where the system is the flat
+    grid's, else SuperLU in nested-dissection order. (lambda = 0, the identity, is factorised.)"""
+    if lam > 0 and is_flat_grid_system(laplacian, resolution, pinned):
+        return SpectralSolver(laplacian, lam, resolution)
+    return FactorisedSolver(laplacian, lam, pinned, grid_nested_dissection(resolution))
