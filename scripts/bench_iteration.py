@@ -56,8 +56,9 @@ def timed(fn, repeats):
     return statistics.median(times[1:])
 
 
-def sd21_sized_sds(seed: int = 0):
-    """SDS over SD 2.1-base-shaped UNet and VAE with random weights and random text embeddings."""
+def sd21_sized_sds(seed: int = 0, dtype: torch.dtype = torch.float32):
+    """SDS over SD 2.1-base-shaped UNet and VAE with random weights and random text embeddings;
+    the modules in ``dtype``, as load_components gives them."""
     from diffusers import AutoencoderKL, DDPMScheduler, UNet2DConditionModel
 
     from vdm_mitsuba.guidance import SDS, DiffusionComponents
@@ -73,7 +74,7 @@ def sd21_sized_sds(seed: int = 0):
                         sample_size=512)
     scheduler = DDPMScheduler(beta_schedule="scaled_linear", beta_start=0.00085, beta_end=0.012)
     for module in (unet, vae):
-        module.eval().requires_grad_(False)
+        module.to(dtype).eval().requires_grad_(False)
     parts = DiffusionComponents(unet=unet, vae=vae, text_encoder=None, tokenizer=None, scheduler=scheduler)
     return SDS(parts, torch.randn(2, 77, 1024, generator=torch.Generator().manual_seed(seed)), 100.0)
 
@@ -111,6 +112,9 @@ def bench_guidance(views: int, render_res: int) -> dict:
     sds.resolution = 256  # encode at 256 px (32x32 latents) instead of upsampling to 512
     variants["render_256"] = guidance_stages(sds, views, 256)["guidance_s"]
     variants["one_view_render_256"] = guidance_stages(sds, 1, 256)["guidance_s"]
+    del sds
+    # generate --precision bf16: the modules themselves in bf16
+    variants["precision_bf16"] = guidance_stages(sd21_sized_sds(dtype=torch.bfloat16), views, render_res)["guidance_s"]
     return {"guidance_paper": {k: round(v, 2) for k, v in paper.items()},
             "guidance_variants_ratio": {k: round(v / paper["guidance_s"], 3) for k, v in variants.items()}}
 

@@ -46,6 +46,12 @@ def test_config_file_fills_fields_and_flags_win(tmp_path, tiny_model):
     assert config.optim.iterations == 2
 
 
+def test_bf16_precision_runs_and_is_recorded(tmp_path, tiny_model):
+    assert generate(tmp_path, tiny_model, "--iterations", "2", "--precision", "bf16") == 0
+    assert np.isfinite(read_exr(tmp_path / "brush.exr")).all()
+    assert RunConfig.load(tmp_path / "brush.toml").guidance.precision == "bf16"
+
+
 def test_sigterm_saves_a_checkpoint_and_resume_matches_an_uninterrupted_run(tmp_path, tiny_model):
     args = [sys.executable, "-m", "vdm_mitsuba.cli", "generate", "a horn++ of a deer", "--model", str(tiny_model),
             "--quiet", "--iterations", "60", "--snapshot-every", "2", *SMALL]
@@ -74,6 +80,7 @@ def test_sigterm_saves_a_checkpoint_and_resume_matches_an_uninterrupted_run(tmp_
     (["--cfg-scale", "5000"], ["--cfg-scale", "(0, 1000]"]),
     (["--device", "cuda"], ["--device cuda", "no CUDA device"]),
     (["--resume"], ["--resume", "no checkpoint"]),
+    (["--precision", "fp16"], ["precision", "fp16", "--device cuda"]),
 ])
 def test_bad_run_options(tmp_path, tiny_model, capsys, extra, words):
     assert generate(tmp_path, tiny_model, "--iterations", "2", *extra) == 2

@@ -15,7 +15,7 @@ from diffusers import DDPMScheduler
 
 from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.guidance import (NEGATIVE_PROMPT, TEMPLATE, distillation_loss,
-                                  load_components, make_guidance, sample_timestep,
+                                  load_components, make_guidance, model_dtype, sample_timestep,
                                   timestep_bounds, tiny_components)
 from vdm_mitsuba.guidance.prompts import encode_weighted
 from vdm_mitsuba.loop import Step
@@ -168,6 +168,21 @@ def test_fp16_model_takes_and_returns_float32(parts):
     assert torch.isfinite(normals.grad).all() and normals.grad.abs().max() > 0
 
 
+def test_bf16_model_gives_nearly_the_fp32_gradient(parts):
+    """--precision bf16 (the CPU's fast path): same draws, a float32 gradient pointing the same way."""
+    grads = []
+    for dtype in (torch.float32, torch.bfloat16):
+        fresh = tiny_components(0)
+        guidance = make_guidance("se-sds", dataclasses.replace(parts, unet=fresh.unet.to(dtype), vae=fresh.vae.to(dtype)),
+                                 "a dragon horn++")
+        normals = torch.rand(2, 64, 64, 3, generator=torch.Generator().manual_seed(1)).requires_grad_()
+        guidance(Step(0, 10, None, normals, [], torch.Generator().manual_seed(SEED))).backward()
+        grads.append(normals.grad.ravel())
+    assert grads[1].dtype == torch.float32 and torch.isfinite(grads[1]).all()
+    assert torch.nn.functional.cosine_similarity(*grads, dim=0) > 0.98
+    assert not torch.equal(*grads), "bf16 really ran"
+
+
 # --- embeddings: template, Compel weighting ----------------------------------------------
 
 def token_positions(parts, text, word):
@@ -242,6 +257,8 @@ def test_make_tiny_model_folder_loads_through_the_loader(tiny_folder):
     half = load_components(str(tiny_folder), dtype=torch.float16)
     assert half.unet.dtype == half.vae.dtype == torch.float16
     assert half.text_encoder.dtype == torch.float32
+    assert load_components(str(tiny_folder), dtype=model_dtype("bf16", "cpu")).unet.dtype == torch.bfloat16
+    assert model_dtype("auto", "cpu") == torch.float32 and model_dtype("auto", "cuda") == torch.float16
 
 
 @pytest.mark.parametrize("component", ["unet", "vae", "text_encoder", "tokenizer", "scheduler"])

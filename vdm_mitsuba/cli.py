@@ -9,6 +9,7 @@ import tomllib
 from pathlib import Path
 
 from .brush_cli import BRUSH_COMMANDS, add_brush_commands, integer
+from .config import GUIDANCE_NAMES, PRECISIONS
 from .errors import InputError
 from .evaluate import EVAL_COMMANDS, add_eval_command
 
@@ -22,7 +23,7 @@ RUN_FIELDS = {
     "target": ("fit", "target"), "match": ("fit", "match"),
     "prompt": ("guidance", "prompt"), "guidance": ("guidance", "name"), "model": ("guidance", "model"),
     "cfg_scale": ("guidance", "cfg_scale"), "use_template": ("guidance", "use_template"),
-    "negative_prompt": ("guidance", "negative_prompt"),
+    "negative_prompt": ("guidance", "negative_prompt"), "precision": ("guidance", "precision"),
 }
 # fit converges in hundreds of steps on coarser renders; generate keeps the paper's settings.
 COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 1000, "lr": 0.03}, "render": {"resolution": 256}},
@@ -80,12 +81,14 @@ def build_parser() -> argparse.ArgumentParser:
                           help='what to sculpt, e.g. "A horn++ of a deer" (Compel weighting: word+ = 1.1, (words)1.3)')
     _add_run_options(generate, "generate")
     add = lambda *names, **kw: generate.add_argument(*names, default=argparse.SUPPRESS, **kw)  # noqa: E731
-    add("--guidance", choices=["se-sds", "sds", "csd"], help="se-sds (default, the paper's), sds or csd")
+    add("--guidance", choices=GUIDANCE_NAMES, help="se-sds (default, the paper's), sds or csd")
     add("--model", help="Stable Diffusion hub id or local diffusers folder (default stabilityai/stable-diffusion-2-1-base)")
     add("--cfg-scale", type=float, help="classifier-free guidance scale (default 100)")
     add("--no-template", dest="use_template", action="store_false",
         help="use the prompt as given, without the authors' 'a DSLR normal map of a ...' template")
     add("--negative-prompt", help="unconditional prompt (default 'worst quality, low quality, bad geometry')")
+    add("--precision", choices=PRECISIONS,
+        help="UNet/VAE numbers: auto (default) = fp16 on CUDA, fp32 on CPU; bf16 about halves CPU time")
 
     fit = commands.add_parser("fit", help="turn a VDM or a sculpted mesh (PLY/OBJ, brush space) into a VDM brush",
                               description="Recover a VDM brush from TARGET by matching its normal maps and surface.")

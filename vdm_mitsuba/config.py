@@ -105,6 +105,9 @@ class FitConfig:
 
 
 GUIDANCE_NAMES = ("se-sds", "sds", "csd")
+# The UNet's and VAE's number format. auto: fp16 on CUDA (as the authors run), fp32 on the CPU;
+# bf16 about halves the CPU's guidance time (measured), at coarser noise predictions.
+PRECISIONS = ("auto", "fp32", "bf16", "fp16")
 DEFAULT_MODEL = "stabilityai/stable-diffusion-2-1-base"  # the model the authors use
 # Text2VDM's release wraps every prompt like this; the negative prompt is its unconditional.
 TEMPLATE = ("a DSLR normal map of a {prompt}, 3d model, best quality, high quality, "
@@ -126,10 +129,12 @@ class GuidanceConfig:
     cfg_scale: float = 100.0
     use_template: bool = True
     negative_prompt: str = NEGATIVE_PROMPT
+    precision: str = "auto"  # one of PRECISIONS
 
     def __post_init__(self):
         _require(bool(self.prompt.strip()), "prompt", self.prompt, "a non-empty text")
         _require(self.name in GUIDANCE_NAMES, "guidance", self.name, " or ".join(GUIDANCE_NAMES))
+        _require(self.precision in PRECISIONS, "precision", self.precision, " or ".join(PRECISIONS))
 
 
 @dataclass(frozen=True)
@@ -139,6 +144,11 @@ class RunConfig:
     optim: OptimConfig = field(default_factory=OptimConfig)
     fit: FitConfig | None = None
     guidance: GuidanceConfig | None = None
+
+    def __post_init__(self):
+        if self.guidance is not None and self.render.device == "cpu":
+            _require(self.guidance.precision != "fp16", "precision", "fp16",
+                     "bf16 or fp32 on the CPU (fp16 is for --device cuda)")
 
     def to_dict(self) -> dict:
         return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}

@@ -177,13 +177,10 @@ def check_device(device: str) -> None:
 
 def generate_brush(config: RunConfig, outputs: Outputs) -> Optimisation:
     """``generate``: a VDM brush from config.guidance's text prompt."""
-    import torch
-
-    from .guidance import load_components, make_guidance
+    from .guidance import load_components, make_guidance, model_dtype
 
     check_device(config.render.device)
     g = config.guidance
-    dtype = torch.float16 if config.render.device == "cuda" else torch.float32
-    components = load_components(g.model, config.render.device, dtype)
+    components = load_components(g.model, config.render.device, model_dtype(g.precision, config.render.device))
     loss = make_guidance(g.name, components, g.prompt, g.cfg_scale, g.use_template, g.negative_prompt)
     return run_and_write(config, loss, outputs)

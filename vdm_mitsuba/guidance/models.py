@@ -56,6 +56,13 @@ def _resolve(model: str) -> Path:
     return resolve_model(model, "--model", _HUB_FILES, "a diffusers folder")
 
 
+def model_dtype(precision: str, device: str) -> torch.dtype:
+    """The UNet's and VAE's dtype for a GuidanceConfig.precision on ``device``."""
+    if precision == "auto":
+        precision = "fp16" if device == "cuda" else "fp32"
+    return {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
+
+
 def load_components(model: str = DEFAULT_MODEL, device: str | torch.device = "cpu",
                     dtype: torch.dtype = torch.float32) -> DiffusionComponents:
     """Load unet, vae, text_encoder, tokenizer and scheduler from a diffusers folder or the
