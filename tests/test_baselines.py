@@ -22,7 +22,7 @@ def test_lambda_zero_is_the_identity():
     r = 12
     rng = np.random.default_rng(0)
     vertices = rest_positions(r) + rng.normal(0, 0.01, (r * r, 3)).astype(np.float32)
-    solver = FactorisedSolver(mesh_laplacian("cotangent", rest_positions(r), grid_faces(r)), 0.0, border_mask(r))
+    solver = FactorisedSolver(mesh_laplacian("cotangent", rest_positions(r), grid_faces(r)), 0.0, border_mask(r), r)
     b = rng.normal(size=(len(solver.free), 3)).astype(np.float32)
     np.testing.assert_array_equal(solver.solve(b), b)
     np.testing.assert_array_equal(solver.to_differential(vertices), vertices[solver.free])

@@ -58,7 +58,7 @@ def test_cotangent_laplacian_of_flat_grid_is_five_point_stencil():
 
 
 def test_nested_dissection_is_a_permutation():
-    order = grid_nested_dissection(37)
+    order = grid_nested_dissection(37).order
     assert np.array_equal(np.sort(order), np.arange(37 * 37))
 
 
@@ -68,7 +68,7 @@ def test_round_trip_and_solve_residual(laplacian):
     v, f = bumpy_grid(resolution, seed=1)
     L = cotangent_laplacian(v, f) if laplacian == "cotangent" else combinatorial_laplacian(f, len(v))
     pinned = border_mask(resolution)
-    solver = FactorisedSolver(L, 15.0, pinned, grid_nested_dissection(resolution))
+    solver = FactorisedSolver(L, 15.0, pinned, resolution)
     v = v.astype(np.float32)
     back = solver.from_differential(solver.to_differential(v), v * 0 + v * pinned[:, None])
     np.testing.assert_allclose(back, v, atol=2e-5)
@@ -81,19 +81,38 @@ def test_round_trip_and_solve_residual(laplacian):
     np.testing.assert_allclose(x, np.linalg.solve(dense[np.ix_(solver.free, solver.free)], b), atol=1e-4)
 
 
+@pytest.mark.parametrize("columns", [1, 3])
+def test_factorised_solve_with_a_pinned_region_matches_a_dense_solve(columns):
+    """Pinning a mask's black region empties parts of the dissection tree; the level solve holds."""
+    resolution = 21
+    v, f = bumpy_grid(resolution, seed=5)
+    L = cotangent_laplacian(v, f)
+    yy, xx = np.mgrid[:resolution, :resolution]
+    pinned = border_mask(resolution) | ((yy - 6) ** 2 + (xx - 13) ** 2 < 20).ravel() | (xx == 4).ravel()
+    solver = FactorisedSolver(L, 15.0, pinned, resolution)
+    assert sorted(solver.free) == list(np.flatnonzero(~pinned))
+    b = np.random.default_rng(6).normal(size=(len(solver.free), columns)).astype(np.float32).squeeze()
+    dense = (np.eye(len(v)) + 15.0 * L.toarray())[np.ix_(solver.free, solver.free)]
+    x = solver.solve(b)
+    assert x.shape == b.shape
+    np.testing.assert_allclose(x, np.linalg.solve(dense, b), atol=1e-5 * np.abs(b).max())
+
+
 @pytest.mark.parametrize("resolution", [8, 23])
 def test_spectral_solve_equals_the_factorised_one_on_the_flat_grid(resolution):
     v, f = rest_positions(resolution), grid_faces(resolution)
     L = cotangent_laplacian(v, f)
     pinned = border_mask(resolution)
     spectral = SpectralSolver(L, 15.0, resolution)
-    factorised = FactorisedSolver(L, 15.0, pinned)
-    assert np.array_equal(spectral.free, factorised.free), "both in row-major order without an elimination order"
-    b = np.random.default_rng(3).normal(size=(len(spectral.free), 3)).astype(np.float32)
-    x = spectral.solve(b)
-    assert x.shape == b.shape and x.dtype == np.float32
-    assert np.abs(spectral.free_block @ x - b).max() / np.abs(b).max() < 1e-5
-    np.testing.assert_allclose(x, factorised.solve(b), atol=1e-5)
+    factorised = FactorisedSolver(L, 15.0, pinned, resolution)
+    b = np.zeros((len(v), 3), np.float32)
+    b[~pinned] = np.random.default_rng(3).normal(size=(len(spectral.free), 3))
+    x = spectral.solve(b[spectral.free])
+    assert x.shape == (len(spectral.free), 3) and x.dtype == np.float32
+    assert np.abs(spectral.free_block @ x - b[spectral.free]).max() / np.abs(b).max() < 1e-5
+    by_vertex = np.zeros_like(b)
+    by_vertex[factorised.free] = factorised.solve(b[factorised.free])
+    np.testing.assert_allclose(x, by_vertex[spectral.free], atol=1e-5)
 
     displaced = v.copy()
     displaced[~pinned] += np.random.default_rng(4).normal(0, 0.05, (len(spectral.free), 3)).astype(np.float32)
@@ -123,7 +142,7 @@ def test_pinned_vertices_never_move():
     resolution = 12
     v, f = bumpy_grid(resolution)
     v = v.astype(np.float32)
-    solver = FactorisedSolver(combinatorial_laplacian(f, len(v)), 15.0, border_mask(resolution))
+    solver = FactorisedSolver(combinatorial_laplacian(f, len(v)), 15.0, border_mask(resolution), resolution)
     moved = solver.from_differential(solver.to_differential(v) + 1.0, v)
     assert np.array_equal(moved[border_mask(resolution)], v[border_mask(resolution)])
     assert np.abs(moved[~border_mask(resolution)] - v[~border_mask(resolution)]).min() > 0

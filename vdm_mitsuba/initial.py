@@ -68,4 +68,8 @@ def load_mask(path, resolution: int) -> np.ndarray:
     if pixels.shape[0] != pixels.shape[1]:
         raise InputError(f"{path}: expected a square mask like the VDM grid, got {pixels.shape[1]}x{pixels.shape[0]}")
     grey = np.repeat(pixels[..., None], 3, axis=-1)
-    return resample(grey, resolution)[..., 0].clip(0, 1)
+    mask = resample(grey, resolution)[..., 0].clip(0, 1)
+    if not (mask[1:-1, 1:-1] > 0).any():
+        raise InputError(f"{path}: the mask is black everywhere inside the border, so nothing could move; "
+                         "expected white where the brush may change")
+    return mask

@@ -7,7 +7,7 @@ baked VDM border stays exactly zero, and the system is solved for the free verti
     (I + lambda L)_FF v_F = u_F - (lambda L)_FP v_P.
 """
 import os
-from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -56,25 +56,42 @@ def mesh_laplacian(name: str, vertices: np.ndarray, faces: np.ndarray) -> sp.csr
     return combinatorial_laplacian(faces, len(vertices))
 
 
-def grid_nested_dissection(resolution: int) -> np.ndarray:
-    """(R*R,) elimination order of the grid's vertices by nested dissection: halves, then separator.
+LEAF_SIZE = 32  # the dissection leaves blocks of up to this many vertices whole (fastest solve, measured)
 
-    Rows or columns of the grid split it into independent halves, which keeps the Cholesky-like
-    factor nearly as sparse as possible (George 1973); SuperLU then uses it as given.
+
+class Dissection(NamedTuple):
+    """A nested dissection of the grid: the elimination order and its tree of vertex blocks."""
+
+    order: np.ndarray   # (R*R,) vertex indices, leaves and separators, children before parents
+    node: np.ndarray    # (R*R,) the tree node of each entry of ``order``
+    height: np.ndarray  # (nodes,) 0 for a leaf, else 1 + its children's greater height
+
+
+def grid_nested_dissection(resolution: int) -> Dissection:
+    """Nested dissection of the grid's vertices: halves, then the separating row or column.
+
+    The separator splits the grid into independent halves, which keeps the Cholesky-like factor
+    nearly as sparse as possible (George 1973); SuperLU uses the order as given. Nodes of equal
+    height never depend on each other, which the solve uses to work level by level.
     """
-    order = []
+    order, heights = [], []
 
-    def dissect(block):
+    def dissect(block) -> int:
         h, w = block.shape
-        if h * w <= 16:
-            order.append(block.ravel())
+        if h * w <= LEAF_SIZE:
+            children, separator = (), block
         elif h >= w:
-            dissect(block[: h // 2]), dissect(block[h // 2 + 1:]), order.append(block[h // 2])
+            children, separator = (block[: h // 2], block[h // 2 + 1:]), block[h // 2]
         else:
-            dissect(block[:, : w // 2]), dissect(block[:, w // 2 + 1:]), order.append(block[:, w // 2])
+            children, separator = (block[:, : w // 2], block[:, w // 2 + 1:]), block[:, w // 2]
+        height = max((dissect(child) + 1 for child in children), default=0)
+        order.append(separator.ravel())
+        heights.append(height)
+        return height
 
     dissect(np.arange(resolution * resolution).reshape(resolution, resolution))
-    return np.concatenate(order)
+    node = np.repeat(np.arange(len(order)), [len(o) for o in order])
+    return Dissection(np.concatenate(order), node, np.array(heights))
 
 
 class SobolevSolver:
@@ -115,24 +132,150 @@ class SobolevSolver:
 
 
 class FactorisedSolver(SobolevSolver):
-    """Any mesh and pinned set: factorised once (SuperLU, float32), solved every iteration.
+    """Any mesh and pinned set: factorised once, solved every iteration.
 
-    order : optional (n,) elimination order (e.g. grid_nested_dissection); default MMD.
+    SuperLU factorises the free block in the grid's nested-dissection order (float32, no
+    pivoting). The matrix is symmetric, so U = D L^T and the solve needs L and D only:
+    L D L^T x = b, swept level by level over the dissection tree. Each tree node is a supernode
+    whose columns of L are dense blocks; nodes of one level go through batched BLAS products at
+    once, with the vector laid out node by node so that they are plain slices.
     """
 
-    def __init__(self, laplacian: sp.spmatrix, lam: float, pinned: np.ndarray, order: np.ndarray | None = None):
-        super().__init__(laplacian, lam, pinned, order)
-        self.lu = spla.splu(self.free_block.astype(np.float32), permc_spec="NATURAL" if order is not None else "MMD_AT_PLUS_A",
-                            diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-        self._pool = ThreadPoolExecutor(2) if (os.cpu_count() or 1) > 1 else None
+    def __init__(self, laplacian: sp.spmatrix, lam: float, pinned: np.ndarray, resolution: int):
+        dissection = grid_nested_dissection(resolution)
+        super().__init__(laplacian, lam, pinned, dissection.order)
+        lu = spla.splu(self.free_block.astype(np.float32), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+        n = len(self.free)
+        if not (np.array_equal(lu.perm_c, np.arange(n)) and np.array_equal(lu.perm_r, np.arange(n))):
+            raise RuntimeError("SuperLU reordered the nested dissection; the level solve needs it as given")
+        position = np.empty(resolution * resolution, np.int64)
+        position[dissection.order] = np.arange(len(dissection.order))
+        # Tree node of each unknown; nodes emptied by pinning drop out.
+        used, node = np.unique(dissection.node[position[self.free]], return_inverse=True)
+        self.levels, self.slot, self.scratch = _level_blocks(lu.L.tocoo(), node, dissection.height[used])
+        self.diagonal = np.ones((self.scratch + 1, 1), np.float32)
+        self.diagonal[self.slot, 0] = lu.U.diagonal()
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, np.float32)
-        if self._pool is None or b.ndim == 1 or b.shape[1] < 2:
-            return self.lu.solve(b)
-        # SuperLU releases the GIL: the x and y columns on one core, z on the other.
-        parts = self._pool.map(lambda cols: self.lu.solve(np.ascontiguousarray(b[:, cols])), [slice(0, 2), slice(2, None)])
-        return np.concatenate(list(parts), axis=1)
+        columns = b.reshape(len(b), -1).shape[1]
+        if columns > 4:
+            raise ValueError(f"solve takes at most 4 right-hand sides, got {columns}")
+        # Four floats a row: one complex128 moves a row in a single gather or scatter, which is
+        # far faster than numpy's fancy indexing of (m, 3) rows.
+        padded = np.zeros((len(b), 4), np.float32)
+        padded[:, :columns] = b.reshape(len(b), -1)
+        y = np.zeros((self.scratch + 1, 4), np.float32)
+        rows = y.view(np.complex128).ravel()
+        rows[self.slot] = padded.view(np.complex128).ravel()
+        for level in self.levels:  # L y = b, leaves first
+            block = y[level.start:level.stop].reshape(len(level.inverse), -1, 4)
+            block[:] = level.inverse @ block
+            for first, last in level.colours:  # nodes of one colour update disjoint rows
+                targets = level.rows[first:last].ravel()
+                gathered = rows[targets]
+                gathered.view(np.float32).reshape(-1, 4)[:] -= (level.below[first:last] @ block[first:last]).reshape(-1, 4)
+                rows[targets] = gathered
+            y[self.scratch] = 0
+        y /= self.diagonal
+        for level in reversed(self.levels):  # L^T x = D^-1 y, root first
+            block = y[level.start:level.stop].reshape(len(level.inverse), -1, 4)
+            if level.rows.size:
+                above = rows[level.rows.ravel()].view(np.float32).reshape(*level.rows.shape, 4)
+                block -= level.below.transpose(0, 2, 1) @ above
+            block[:] = level.inverse.transpose(0, 2, 1) @ block
+        return np.ascontiguousarray(rows[self.slot].view(np.float32).reshape(-1, 4)[:, :columns]).reshape(b.shape)
+
+
+class _Level(NamedTuple):
+    """The tree nodes of one height, each padded to ``size`` slots of the node-major vector."""
+
+    start: int               # the level's slots are start:stop, node after node
+    stop: int
+    inverse: np.ndarray      # (k, size, size) inverses of the nodes' unit lower-triangular diagonal blocks
+    below: np.ndarray        # (k, rows, size) the nodes' columns of L below their diagonal blocks
+    rows: np.ndarray         # (k, rows) slots of those rows (the scratch slot where padded)
+    colours: list            # (first, last) node ranges whose rows do not overlap
+
+
+def _level_blocks(L: sp.coo_matrix, node: np.ndarray, height: np.ndarray):
+    """The unit lower factor L (n, n) as dense per-node blocks grouped by tree height.
+
+    node   : (n,) tree node of each unknown, non-decreasing in elimination order.
+    height : (nodes,) each node's height; L may link a node only to higher ones.
+    Returns the levels, each unknown's slot, and the scratch slot (the first unused one).
+    """
+    n, nodes_count = len(node), len(height)
+    strict = L.row > L.col
+    row, col, value = L.row[strict], L.col[strict], L.data[strict]
+    same = node[row] == node[col]
+    if np.any(height[node[row[~same]]] <= height[node[col[~same]]]):
+        raise RuntimeError("the factor links tree nodes out of the dissection's order")
+    count = np.bincount(node, minlength=nodes_count)
+    offset = np.arange(n) - (np.cumsum(count) - count)[node]  # place of each unknown in its node
+    # The distinct rows below each node's diagonal block (CSR: node -> sorted rows).
+    out_node, out_row = node[col[~same]], row[~same]
+    below = sp.csr_matrix((np.ones(len(out_row), np.int8), (out_node, out_row)), shape=(nodes_count, n))
+    below.sum_duplicates()
+    below_count = np.diff(below.indptr)
+    below_node = np.repeat(np.arange(nodes_count), below_count)
+    below_key = below_node * n + below.indices  # sorted
+
+    # Node-major slots: level by level; in a level, node after node by colour, each padded to
+    # the level's largest node.
+    slot, plan, start = np.empty(n, np.int64), [], 0
+    unknowns_by_level = np.split(np.argsort(height[node], kind="stable"), np.cumsum(np.bincount(height[node]))[:-1])
+    for h, members in enumerate(unknowns_by_level):
+        nodes = np.flatnonzero(height == h)
+        colour = _colour(nodes, below)
+        nodes = nodes[np.argsort(colour, kind="stable")]
+        ends = np.cumsum(np.bincount(colour))
+        size = count[nodes].max()
+        at = np.zeros(nodes_count, np.int64)
+        at[nodes] = np.arange(len(nodes))
+        slot[members] = start + size * at[node[members]] + offset[members]
+        plan.append((nodes, at, size, start, list(zip(np.r_[0, ends[:-1]], ends))))
+        start += size * len(nodes)
+    scratch = start
+
+    # Each entry of L, grouped by its column's level.
+    entry_level = height[node[col]]
+    by_level = np.argsort(entry_level, kind="stable")
+    bounds = np.searchsorted(entry_level[by_level], np.arange(len(plan) + 1))
+    levels = []
+    for h, (nodes, at, size, start, colours) in enumerate(plan):
+        entries = by_level[bounds[h]:bounds[h + 1]]
+        r, c, v, inside = row[entries], col[entries], value[entries], same[entries]
+        k, width = len(nodes), int(below_count[nodes].max())
+        lower = np.zeros((k, size, size))
+        lower[at[node[c[inside]]], offset[r[inside]], offset[c[inside]]] = v[inside]
+        inverse = np.linalg.inv(lower + np.eye(size)).astype(np.float32)
+        r, c, v = r[~inside], c[~inside], v[~inside]
+        place = np.searchsorted(below_key, node[c] * n + r) - below.indptr[node[c]]
+        blocks = np.zeros((k, width, size), np.float32)
+        blocks[at[node[c]], place, offset[c]] = v
+        rows = np.full((k, width), scratch, np.int64)
+        mine = np.flatnonzero(height[below_node] == h)
+        rows[at[below_node[mine]], mine - below.indptr[below_node[mine]]] = slot[below.indices[mine]]
+        levels.append(_Level(start, start + k * size, inverse, blocks, rows, colours))
+    return levels, slot, scratch
+
+
+def _colour(nodes: np.ndarray, below: sp.csr_matrix) -> np.ndarray:
+    """First-fit colours of ``nodes`` such that nodes of one colour share no row below them
+    (``below``: node -> its rows)."""
+    taken = np.zeros(below.shape[1], np.int64)  # bit c set: a node of colour c writes that row
+    colour = np.zeros(len(nodes), np.int64)
+    for i, j in enumerate(nodes.tolist()):
+        rows = below.indices[below.indptr[j]:below.indptr[j + 1]]
+        used = int(np.bitwise_or.reduce(taken[rows])) if len(rows) else 0
+        c = (~used & (used + 1)).bit_length() - 1  # the lowest free colour
+        if c >= 63:
+            raise RuntimeError("more than 63 colours in one level of the dissection")
+        colour[i] = c
+        taken[rows] |= 1 << c
+    return colour
 
 
 class SpectralSolver(SobolevSolver):
@@ -176,4 +319,4 @@ def sobolev_solver(laplacian: sp.spmatrix, lam: float, pinned: np.ndarray, resol
     grid's, else SuperLU in nested-dissection order. (lambda = 0, the identity, is factorised.)"""
     if lam > 0 and is_flat_grid_system(laplacian, resolution, pinned):
         return SpectralSolver(laplacian, lam, resolution)
-    return FactorisedSolver(laplacian, lam, pinned, grid_nested_dissection(resolution))
+    return FactorisedSolver(laplacian, lam, pinned, resolution)
