@@ -81,14 +81,18 @@ def test_round_trip_and_solve_residual(laplacian):
     np.testing.assert_allclose(x, np.linalg.solve(dense[np.ix_(solver.free, solver.free)], b), atol=1e-4)
 
 
-@pytest.mark.parametrize("columns", [1, 3])
-def test_factorised_solve_with_a_pinned_region_matches_a_dense_solve(columns):
-    """Pinning a mask's black region empties parts of the dissection tree; the level solve holds."""
+@pytest.mark.parametrize("columns, region", [(1, "blob"), (3, "blob"), (3, "middle row only free")])
+def test_factorised_solve_with_a_pinned_region_matches_a_dense_solve(columns, region):
+    """Pinning a mask's black region empties parts of the dissection tree, or whole levels of it
+    (when only the top separator stays free); the level solve holds."""
     resolution = 21
     v, f = bumpy_grid(resolution, seed=5)
     L = cotangent_laplacian(v, f)
     yy, xx = np.mgrid[:resolution, :resolution]
-    pinned = border_mask(resolution) | ((yy - 6) ** 2 + (xx - 13) ** 2 < 20).ravel() | (xx == 4).ravel()
+    if region == "blob":
+        pinned = border_mask(resolution) | ((yy - 6) ** 2 + (xx - 13) ** 2 < 20).ravel() | (xx == 4).ravel()
+    else:
+        pinned = border_mask(resolution) | (yy != resolution // 2).ravel()
     solver = FactorisedSolver(L, 15.0, pinned, resolution)
     assert sorted(solver.free) == list(np.flatnonzero(~pinned))
     b = np.random.default_rng(6).normal(size=(len(solver.free), columns)).astype(np.float32).squeeze()

@@ -216,18 +216,18 @@ def _level_blocks(L: sp.coo_matrix, node: np.ndarray, height: np.ndarray):
     offset = np.arange(n) - (np.cumsum(count) - count)[node]  # place of each unknown in its node
     # The distinct rows below each node's diagonal block (CSR: node -> sorted rows).
     out_node, out_row = node[col[~same]], row[~same]
-    below = sp.csr_matrix((np.ones(len(out_row), np.int8), (out_node, out_row)), shape=(nodes_count, n))
+    below = sp.csr_matrix((np.ones(len(out_row), np.int32), (out_node, out_row)), shape=(nodes_count, n))
     below.sum_duplicates()
     below_count = np.diff(below.indptr)
     below_node = np.repeat(np.arange(nodes_count), below_count)
     below_key = below_node * n + below.indices  # sorted
 
     # Node-major slots: level by level; in a level, node after node by colour, each padded to
-    # the level's largest node.
+    # the level's largest node. (Pinning can empty whole levels.)
     slot, plan, start = np.empty(n, np.int64), [], 0
-    unknowns_by_level = np.split(np.argsort(height[node], kind="stable"), np.cumsum(np.bincount(height[node]))[:-1])
-    for h, members in enumerate(unknowns_by_level):
+    for h in np.unique(height):
         nodes = np.flatnonzero(height == h)
+        members = np.flatnonzero(height[node] == h)
         colour = _colour(nodes, below)
         nodes = nodes[np.argsort(colour, kind="stable")]
         ends = np.cumsum(np.bincount(colour))
@@ -235,17 +235,16 @@ def _level_blocks(L: sp.coo_matrix, node: np.ndarray, height: np.ndarray):
         at = np.zeros(nodes_count, np.int64)
         at[nodes] = np.arange(len(nodes))
         slot[members] = start + size * at[node[members]] + offset[members]
-        plan.append((nodes, at, size, start, list(zip(np.r_[0, ends[:-1]], ends))))
+        plan.append((h, nodes, at, size, start, list(zip(np.r_[0, ends[:-1]], ends))))
         start += size * len(nodes)
     scratch = start
 
     # Each entry of L, grouped by its column's level.
     entry_level = height[node[col]]
     by_level = np.argsort(entry_level, kind="stable")
-    bounds = np.searchsorted(entry_level[by_level], np.arange(len(plan) + 1))
     levels = []
-    for h, (nodes, at, size, start, colours) in enumerate(plan):
-        entries = by_level[bounds[h]:bounds[h + 1]]
+    for h, nodes, at, size, start, colours in plan:
+        entries = by_level[np.searchsorted(entry_level[by_level], h):np.searchsorted(entry_level[by_level], h + 1)]
         r, c, v, inside = row[entries], col[entries], value[entries], same[entries]
         k, width = len(nodes), int(below_count[nodes].max())
         lower = np.zeros((k, size, size))
