@@ -22,13 +22,17 @@ from .render import NormalRenderer
 DISPLACED = 1e-3  # radii: a vertex this far from its rest position counts as displaced
 
 
+def displaced_pixels(vdm: np.ndarray) -> np.ndarray:
+    """(R*R,) bool: the grid vertices of an (R, R, 3) VDM that are displaced."""
+    return np.linalg.norm(vdm, axis=-1).ravel() > DISPLACED
+
+
 def load_target(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The target's vertices (V, 3), faces (F, 3) and displaced-vertex flags (V,) in brush space."""
     path = Path(path)
     if path.suffix.lower() == ".exr":
         vdm = read_exr(path)
-        displaced = np.linalg.norm(vdm, axis=-1).ravel() > DISPLACED
-        return vdm_to_vertices(vdm), grid_faces(vdm.shape[0]), displaced
+        return vdm_to_vertices(vdm), grid_faces(vdm.shape[0]), displaced_pixels(vdm)
     if path.suffix.lower() in MESH_SUFFIXES:
         vertices, faces = read_mesh(path)
         extent = np.abs(vertices[:, :2]).max()

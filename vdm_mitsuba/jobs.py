@@ -156,16 +156,15 @@ def run_and_write(config: RunConfig, loss_term, outputs: Outputs) -> Optimisatio
 
 def fit_brush(config: RunConfig, outputs: Outputs) -> dict:
     """``fit``: recover a VDM from config.fit.target; returns the distance to the target."""
-    from .fit import FitLoss, load_target
+    from .fit import FitLoss, displaced_pixels, load_target
 
     check_device(config.render.device)
     target_vertices, target_faces, target_displaced = load_target(config.fit.target)
     loss = FitLoss((target_vertices, target_faces), config.fit, config.render, config.grid.resolution ** 2)
     run = run_and_write(config, loss, outputs)
     vdm = run.vdm()
-    displaced = np.linalg.norm(vdm, axis=-1).ravel() > 1e-3
     return symmetric_surface_distance((vdm_to_vertices(vdm), grid_faces(config.grid.resolution)),
-                                      (target_vertices, target_faces), displaced, target_displaced)
+                                      (target_vertices, target_faces), displaced_pixels(vdm), target_displaced)
 
 
 def check_device(device: str) -> None:
