@@ -65,13 +65,12 @@ def build_optimisation(config: RunConfig, loss_term) -> Optimisation:
     grid = config.grid
     vertices0 = vdm_to_vertices(initial_vdm(grid.init, grid.resolution))
     mask = load_mask(grid.mask, grid.resolution) if grid.mask else None
+    run = Optimisation(vertices0, grid.resolution, loss_term, config.optim, config.render, mask, grid.mask_ratio)
     if config.optim.laplacian_reg > 0:  # the regularised baseline (paper's comparisons), off by default
         from .regularize import LaplacianRegularization
-        from .sobolev import mesh_laplacian
 
-        laplacian = mesh_laplacian(config.optim.laplacian, vertices0, grid_faces(grid.resolution))
-        loss_term = LaplacianRegularization(loss_term, laplacian, vertices0, config.optim.laplacian_reg)
-    return Optimisation(vertices0, grid.resolution, loss_term, config.optim, config.render, mask, grid.mask_ratio)
+        run.loss_term = LaplacianRegularization(loss_term, run.laplacian, vertices0, config.optim.laplacian_reg)
+    return run
 
 
 def save_checkpoint(path: Path, run: Optimisation, config: RunConfig) -> None:
