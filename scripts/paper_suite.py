@@ -174,8 +174,6 @@ def parse_args(argv):
 
 
 def run(args) -> int:
-    import torch
-
     from vdm_mitsuba.files import write_png
     from vdm_mitsuba.jobs import check_device
     from vdm_mitsuba.preview import contact_sheet
@@ -192,10 +190,10 @@ def run(args) -> int:
     pending = [k for k, exr in enumerate(exrs) if not is_finished(exr)]
     guidance = {}
     if pending:
-        from vdm_mitsuba.guidance import load_components, make_guidance
+        from vdm_mitsuba.guidance import load_components, make_guidance, model_dtype
 
         check_device(args.device)
-        components = load_components(args.model, args.device, torch.float16 if args.device == "cuda" else torch.float32)
+        components = load_components(args.model, args.device, model_dtype("auto", args.device))
         for k in pending:  # every prompt is checked (and embedded) before the first brush runs
             g = configs[k].guidance
             try:
