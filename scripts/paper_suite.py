@@ -255,12 +255,10 @@ def run_brush(entry: Entry, count: int, config: RunConfig, guidance, exr: Path, 
 def settings_note(exr: Path, config: RunConfig) -> str:
     """'' when the finished brush was made with ``config``, else a note naming what differs."""
     try:
-        saved = RunConfig.load(exr.with_suffix(".toml")).to_dict()
+        saved = RunConfig.load(exr.with_suffix(".toml"))
     except InputError:
         return " (its TOML is not a readable run config)"
-    wanted = config.to_dict()
-    diffs = [f"{section}.{key}" for section in wanted for key, value in wanted[section].items()
-             if saved.get(section, {}).get(key) != value]
+    diffs = [name for name, _, _ in config.differences(saved)]
     return f" (made with other settings: {', '.join(diffs)})" if diffs else ""
 
 

@@ -153,6 +153,13 @@ class RunConfig:
     def to_dict(self) -> dict:
         return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
 
+    def differences(self, other: "RunConfig") -> list[tuple[str, object, object]]:
+        """('section.field', other's value, this one's) for each field this config sets otherwise."""
+        mine, theirs = self.to_dict(), other.to_dict()
+        return [(f"{section}.{key}", theirs.get(section, {}).get(key), value)
+                for section in mine for key, value in mine[section].items()
+                if theirs.get(section, {}).get(key) != value]
+
     def to_toml(self) -> str:
         lines = []
         for section, values in self.to_dict().items():

@@ -83,12 +83,9 @@ def load_checkpoint(path: Path, run: Optimisation, config: RunConfig) -> None:
         raise InputError(f"--resume: no checkpoint at {path}")
     with np.load(path) as saved:
         state = {key: saved[key] for key in saved.files}
-    saved = RunConfig.from_dict(tomllib.loads(str(state.pop("config"))), str(path)).to_dict()
-    wanted = config.to_dict()
-    if saved != wanted:
-        diffs = [f"{section}.{key} {saved.get(section, {}).get(key)!r} -> {value!r}"
-                 for section in wanted for key, value in wanted[section].items()
-                 if saved.get(section, {}).get(key) != value]
+    saved = RunConfig.from_dict(tomllib.loads(str(state.pop("config"))), str(path))
+    if saved.to_dict() != config.to_dict():
+        diffs = [f"{name} {old!r} -> {new!r}" for name, old, new in config.differences(saved)]
         raise InputError(f"--resume: checkpoint {path} was made with a different config: {'; '.join(diffs)}")
     run.load_state_dict(state)
 
