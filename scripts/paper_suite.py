@@ -29,7 +29,7 @@ import numpy as np
 
 from vdm_mitsuba.config import (DEFAULT_MODEL, GUIDANCE_NAMES, GridConfig, GuidanceConfig, OptimConfig,
                                 RenderConfig, RunConfig)
-from vdm_mitsuba.errors import InputError
+from vdm_mitsuba.errors import InputError, exit_status
 
 REPO = Path(__file__).resolve().parent.parent
 SUITE = REPO / "scenes" / "suite"
@@ -272,21 +272,10 @@ def preview_tile(png: Path) -> np.ndarray:
 
 
 def main(argv=None) -> int:
-    from vdm_mitsuba.jobs import Interrupted
-
     args = parse_args(argv)
-    try:
-        return run(args)
-    except InputError as err:
-        print(f"paper_suite.py: error: {err}", file=sys.stderr)
-        return 2
-    except Interrupted as stop:
-        print(f"paper_suite.py: {stop}; rerun the same command to continue (finished brushes are kept)",
-              file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:
-        print("paper_suite.py: interrupted; finished brushes and their rows are kept", file=sys.stderr)
-        return 130
+    return exit_status("paper_suite.py", lambda: run(args),
+                       "rerun the same command to continue (finished brushes are kept)",
+                       "finished brushes and their rows are kept")
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from .brush_cli import BRUSH_COMMANDS, add_brush_commands, integer
 from .config import GUIDANCE_NAMES, PRECISIONS
-from .errors import InputError
+from .errors import InputError, exit_status
 from .evaluate import EVAL_COMMANDS, add_eval_command
 
 # flag destination -> (config section, field)
@@ -153,20 +153,8 @@ COMMANDS = {"fit": run_fit, "generate": run_generate, **BRUSH_COMMANDS, **EVAL_C
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from .jobs import Interrupted
-
-    try:
-        return COMMANDS[args.command](args)
-    except InputError as err:
-        print(f"vdm-mitsuba {args.command}: error: {err}", file=sys.stderr)
-        return 2
-    except Interrupted as stop:
-        print(f"vdm-mitsuba {args.command}: {stop}; rerun the same command with --resume to continue",
-              file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:
-        print(f"vdm-mitsuba {args.command}: interrupted; no output was written", file=sys.stderr)
-        return 130
+    return exit_status(f"vdm-mitsuba {args.command}", lambda: COMMANDS[args.command](args),
+                       "rerun the same command with --resume to continue", "no output was written")
 
 
 if __name__ == "__main__":

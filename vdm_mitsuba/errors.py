@@ -1,5 +1,33 @@
-"""The one error type users see: it names the input and what was expected."""
+"""The errors users see, and how a command reports them: one line each, and an exit status."""
+import sys
+from pathlib import Path
+from typing import Callable
 
 
 class InputError(ValueError):
     """Bad user input (a file, a flag, a config field). The CLI prints it as one line."""
+
+
+class Interrupted(Exception):
+    """The run stopped early on request; its checkpoint is saved."""
+
+    def __init__(self, iteration: int, checkpoint: Path):
+        super().__init__(f"stopped at iteration {iteration}; checkpoint saved to {checkpoint}")
+        self.iteration, self.checkpoint = iteration, checkpoint
+
+
+def exit_status(name: str, work: Callable[[], int], to_continue: str, after_ctrl_c: str) -> int:
+    """Runs ``work`` and returns its status; a bad input (2) or a stop (130) is reported on stderr
+    as one line starting with ``name``. ``to_continue`` says how to go on after a saved stop,
+    ``after_ctrl_c`` what is left after an immediate one."""
+    try:
+        return work()
+    except InputError as err:
+        print(f"{name}: error: {err}", file=sys.stderr)
+        return 2
+    except Interrupted as stop:
+        print(f"{name}: {stop}; {to_continue}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print(f"{name}: interrupted; {after_ctrl_c}", file=sys.stderr)
+        return 130

@@ -15,20 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from .config import RunConfig
-from .errors import InputError
+from .errors import InputError, Interrupted
 from .files import atomic_path, check_output_path, write_exr, write_png
 from .grid import grid_faces, vdm_to_vertices
 from .initial import initial_vdm, load_mask
 from .loop import Optimisation
 from .meshes import symmetric_surface_distance
-
-
-class Interrupted(Exception):
-    """The run stopped early on request; its checkpoint is saved."""
-
-    def __init__(self, iteration: int, checkpoint: Path):
-        super().__init__(f"stopped at iteration {iteration}; checkpoint saved to {checkpoint}")
-        self.iteration, self.checkpoint = iteration, checkpoint
 
 
 @dataclass(frozen=True)
