@@ -86,7 +86,7 @@ class Optimisation:
         return sobolev_solver(self.laplacian, self.optim.lam, pinned, self.resolution)
 
     def _release_mask(self) -> None:
-        """Ends the mask's hold: re-factorise with the border pinned only, carry u and Adam over."""
+        """Ends the mask's hold: a new preconditioner with the border pinned only; u and Adam carry over."""
         old_free, self.solver = self.solver.free, self._solver(False)
         slot = np.empty(len(self.vertices), np.int64)
         slot[self.solver.free] = np.arange(len(self.solver.free))

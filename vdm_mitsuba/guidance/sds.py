@@ -16,7 +16,6 @@ from ..loop import Step
 from . import prompts
 from .models import DEFAULT_MODEL, DiffusionComponents
 
-GUIDANCES = GUIDANCE_NAMES
 MAX_CFG_SCALE = 1000.0
 
 
@@ -142,15 +141,15 @@ class CSD(ScoreDistillation):
 def make_guidance(name: str, components: DiffusionComponents, prompt: str,
                   cfg_scale: float = 100.0, use_template: bool = True,
                   negative_prompt: str = NEGATIVE_PROMPT) -> ScoreDistillation:
-    """The loss term for guidance ``name`` (one of GUIDANCES), its embeddings computed now.
+    """The loss term for guidance ``name`` (one of GUIDANCE_NAMES), its embeddings computed now.
 
     se-sds: SDS on the Compel-weighted templated prompt, the plain negative prompt as the
             unconditional (Text2VDM). sds: the same without weighting. csd: see CSD.
     ``prompt`` carries weighting syntax only for se-sds; the plain guidances refuse it.
     ``cfg_scale`` in (0, MAX_CFG_SCALE]; it runs on the components' device and dtype.
     """
-    if name not in GUIDANCES:
-        raise InputError(f"--guidance {name!r}: expected one of {', '.join(GUIDANCES)}")
+    if name not in GUIDANCE_NAMES:
+        raise InputError(f"--guidance {name!r}: expected one of {', '.join(GUIDANCE_NAMES)}")
     if not (isinstance(cfg_scale, (int, float)) and 0 < cfg_scale <= MAX_CFG_SCALE):
         raise InputError(f"--cfg-scale {cfg_scale!r}: expected a number in (0, {MAX_CFG_SCALE:g}]")
     prediction = components.scheduler.config.prediction_type
