@@ -11,8 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from vdm_mitsuba.cli import build_parser, resolve_config
-from vdm_mitsuba.jobs import Outputs, fit_brush
+import vdm_mitsuba as vm
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 
@@ -27,9 +26,8 @@ def main():
     with tempfile.TemporaryDirectory() as folder:
         for target in args.targets:
             out = Path(folder) / (Path(target).stem + ".exr")
-            cli = build_parser().parse_args(["fit", target, "--out", str(out), "--resolution", str(args.resolution)])
             start = time.perf_counter()
-            distance = fit_brush(resolve_config(cli), Outputs(out, progress=not args.json))
+            distance = vm.fit(target, out=out, resolution=args.resolution).info["distance"]
             results[Path(target).name] = {"mean_distance": round(distance["mean"], 6),
                                           "max_distance": round(distance["max"], 6),
                                           "wall_s": round(time.perf_counter() - start, 1)}

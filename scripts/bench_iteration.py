@@ -131,8 +131,10 @@ def main():
     args = parser.parse_args()
 
     target = torch.full((args.views, args.render_res, args.render_res, 3), 0.5)
+    laplacian = mesh_laplacian("cotangent", rest_positions(args.resolution), grid_faces(args.resolution))
     run = Optimisation(rest_positions(args.resolution), args.resolution, lambda step: ((step.normals - target) ** 2).mean(),
-                       OptimConfig(iterations=10 ** 6), RenderConfig(resolution=args.render_res, views=args.views))
+                       OptimConfig(iterations=10 ** 6), RenderConfig(resolution=args.render_res, views=args.views),
+                       laplacian)
     cameras = sample_cameras(np.random.default_rng(0), args.views)
     vertices = torch.from_numpy(run.vertices).requires_grad_(True)
     state = {}

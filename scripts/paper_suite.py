@@ -175,7 +175,7 @@ def parse_args(argv):
 
 def run(args) -> int:
     from vdm_mitsuba.files import write_png
-    from vdm_mitsuba.jobs import check_device
+    from vdm_mitsuba.api import check_device
     from vdm_mitsuba.preview import contact_sheet
 
     if args.view_size < 16:
@@ -237,14 +237,15 @@ def run(args) -> int:
 
 def run_brush(entry: Entry, count: int, config: RunConfig, guidance, exr: Path, args) -> float:
     """Runs one brush to EXR + TOML (continuing from its checkpoint if there is one); returns seconds."""
-    from vdm_mitsuba.jobs import Outputs, run_and_write
+    from vdm_mitsuba.cli.run import ProgressBar
+    from vdm_mitsuba.jobs import Outputs, run_job
 
     resume = Outputs(exr).checkpoint.is_file()
     print(f"[{entry.index}/{count}] {entry.prompt} ({entry.category}){', resuming' if resume else ''}", flush=True)
     start = time.perf_counter()
     try:
-        run_and_write(config, guidance, Outputs(exr, snapshot_every=args.snapshot_every, resume=resume,
-                                                progress=not args.quiet))
+        run_job(config, guidance, Outputs(exr, snapshot_every=args.snapshot_every, resume=resume),
+                ProgressBar(not args.quiet))
     except InputError as err:
         if resume:  # a checkpoint left by a run with other settings
             raise InputError(f"{exr.name}: {err}; delete it to start this brush afresh") from None

@@ -26,7 +26,7 @@ import torch
 from vdm_mitsuba.config import GridConfig, OptimConfig, RenderConfig, RunConfig
 from vdm_mitsuba.evaluate import geometry_figures
 from vdm_mitsuba.jobs import build_optimisation
-from vdm_mitsuba.loop import Step
+from vdm_mitsuba.step import Step
 
 
 class NoiseGuidance:
@@ -55,7 +55,7 @@ def run_variant(args, optim: dict) -> dict:
                        optim=OptimConfig(iterations=args.iterations, seed=args.seed, **optim))
     start = time.perf_counter()
     run = build_optimisation(config, NoiseGuidance(args.grad_norm))
-    run.run(progress=not args.json)
+    run.run()
     row = geometry_figures(run.vdm())
     return {"seconds": round(time.perf_counter() - start, 1), **{k: row[k] for k in (
         "self_intersection", "self_intersecting_faces", "flipped", "flipped_faces", "faces", "range")}}

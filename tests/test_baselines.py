@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 import torch
 
-from vdm_mitsuba.cli import build_parser, resolve_config
+from vdm_mitsuba.cli import build_parser
+from vdm_mitsuba.config import resolve_config
 from vdm_mitsuba.config import GridConfig, OptimConfig, RenderConfig, RunConfig
 from vdm_mitsuba.grid import border_mask, grid_faces, rest_positions
 from vdm_mitsuba.jobs import build_optimisation
-from vdm_mitsuba.loop import Step
+from vdm_mitsuba.step import Step
 from vdm_mitsuba.regularize import LaplacianRegularization
 from vdm_mitsuba.sobolev import FactorisedSolver, mesh_laplacian
 
@@ -37,7 +38,7 @@ def test_regularisation_adds_the_penalty_and_its_gradient(name):
     term = LaplacianRegularization(lambda step: (step.vertices[:, 2] * 0.5).sum(), laplacian, v0, 3.0)
     d = np.random.default_rng(1).normal(0, 0.02, v0.shape).astype(np.float32)
     vertices = torch.from_numpy(v0 + d).requires_grad_(True)
-    loss = term(Step(0, 1, vertices, normals=torch.zeros(1)))
+    loss = term(Step(iteration=0, iterations=1, vertices=vertices, rendered=torch.zeros(1)))
     ld = laplacian @ d.astype(np.float64)
     assert float(loss.detach()) == pytest.approx(0.5 * (v0 + d)[:, 2].sum() + 3.0 * (ld ** 2).sum(), rel=1e-5)
     loss.backward()
@@ -62,7 +63,8 @@ def test_build_optimisation_wraps_the_loss_only_when_asked():
 
 def test_cli_flag_and_config_field():
     args = build_parser().parse_args(["generate", "a horn", "--out", "x.exr", "--lambda", "0", "--laplacian-reg", "2.5"])
-    config = resolve_config(args)
+    assert args.lam == 0 and args.laplacian_reg == 2.5
+    config = resolve_config("generate", args.prompt, lam=args.lam, laplacian_reg=args.laplacian_reg)
     assert config.optim.lam == 0 and config.optim.laplacian_reg == 2.5
     assert "laplacian_reg = 2.5" in config.to_toml()
     with pytest.raises(ValueError, match="laplacian_reg"):

@@ -4,7 +4,8 @@ import numpy as np
 from vdm_mitsuba.config import FitConfig, GridConfig, OptimConfig, RenderConfig, RunConfig
 from vdm_mitsuba.files import write_exr
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
-from vdm_mitsuba.jobs import Outputs, fit_brush
+from vdm_mitsuba.api import fit_from_config
+from vdm_mitsuba.jobs import Outputs
 from vdm_mitsuba.meshes import symmetric_surface_distance, write_ply
 from vdm_mitsuba.vdm import pixel_positions, zero_border
 
@@ -31,7 +32,7 @@ def distance(vdm, target):
 def fit(tmp_path, target, match, iterations, lr, resolution=32):
     config = RunConfig(grid=GridConfig(resolution=resolution), render=RenderConfig(resolution=64, views=4),
                        optim=OptimConfig(iterations=iterations, lr=lr), fit=FitConfig(str(target), match))
-    return fit_brush(config, Outputs(tmp_path / f"fit_{match}.exr", progress=False))
+    return fit_from_config(config, Outputs(tmp_path / f"fit_{match}.exr")).info["distance"]
 
 
 def test_fit_recovers_an_overhanging_lateral_displacement(tmp_path):
@@ -62,5 +63,5 @@ def test_fit_on_a_mesh_uses_its_surface(tmp_path):
     write_ply(tmp_path / "bump.ply", vdm_to_vertices(target), grid_faces(48))
     config = RunConfig(grid=GridConfig(resolution=32), render=RenderConfig(resolution=64, views=2),
                        optim=OptimConfig(iterations=300, lr=0.03), fit=FitConfig(str(tmp_path / "bump.ply"), "surface"))
-    fitted = fit_brush(config, Outputs(tmp_path / "fit.exr", progress=False))
+    fitted = fit_from_config(config, Outputs(tmp_path / "fit.exr")).info["distance"]
     assert fitted["mean"] < 0.003 and fitted["max"] < 0.07, fitted

@@ -2,8 +2,9 @@
 import numpy as np
 
 from vdm_mitsuba.config import OptimConfig, RenderConfig
-from vdm_mitsuba.grid import rest_positions
+from vdm_mitsuba.grid import grid_faces, rest_positions
 from vdm_mitsuba.loop import Optimisation
+from vdm_mitsuba.sobolev import mesh_laplacian
 from vdm_mitsuba.vdm import pixel_positions
 
 RES = 16
@@ -22,8 +23,9 @@ def square_mask():
 
 
 def run(iterations, mask_ratio, steps=None, state=None):
+    laplacian = mesh_laplacian("cotangent", rest_positions(RES), grid_faces(RES))
     opt = Optimisation(rest_positions(RES), RES, pull_up, OptimConfig(iterations=iterations, lr=0.01),
-                       RenderConfig(resolution=16, views=1), square_mask(), mask_ratio)
+                       RenderConfig(resolution=16, views=1), laplacian, square_mask(), mask_ratio)
     if state is not None:
         opt.load_state_dict(state)
     for _ in range(steps if steps is not None else iterations - opt.iteration):

@@ -1,19 +1,42 @@
 """Typed, frozen configs per stage, composed into one run config.
 
-The CLI and config files fill the same fields; each config validates itself where it is built
-and names the field and the value when one is wrong. ``RunConfig.to_toml`` is written beside
-every result so a brush can be reproduced.
+The CLI, the Python API and config files fill the same fields; each config validates itself
+where it is built and names the field and the value when one is wrong. ``RunConfig.to_toml``
+is written beside every result so a brush can be reproduced.
+
+A field made with ``option`` is also a run option: the CLI flag ``option.flag`` and the API
+keyword ``vm.generate(..., render_res=256)``; ``run_options`` lists them per command, so
+neither the CLI nor the API lists them again.
 """
 import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
+import tomli_w
+
+from .axes import PRESETS as AXES_PRESETS
 from .errors import InputError
 from .vdm import MIN_RESOLUTION
 
 LAPLACIANS = ("cotangent", "combinatorial")
+GUIDANCE_NAMES = ("se-sds", "sds", "csd")
+# The UNet's and VAE's number format. auto: fp16 on CUDA (as the authors run), fp32 on the CPU;
+# bf16 about halves the CPU's guidance time (measured), at coarser noise predictions.
+PRECISIONS = ("auto", "fp32", "bf16", "fp16")
+DEFAULT_MODEL = "stabilityai/stable-diffusion-2-1-base"  # the model the authors use
+# Text2VDM's release wraps every prompt like this; the negative prompt is its unconditional.
+TEMPLATE = ("a DSLR normal map of a {prompt}, 3d model, best quality, high quality, "
+            "extremely detailed, good geometry")
+NEGATIVE_PROMPT = "worst quality, low quality, bad geometry"
+
+
+def option(default, flag: str, help: str, choices: tuple = None, invert: bool = False):
+    """A config field that is also a run option: CLI ``flag``, API keyword ``flag`` with dashes as
+    underscores (``--lambda`` -> ``lam``). ``invert``: a switch that sets the field to False."""
+    return field(default=default, metadata={"flag": flag, "help": help, "choices": choices, "invert": invert})
 
 
 def _require(ok: bool, name: str, value, expected: str):
@@ -25,36 +48,45 @@ def _require(ok: bool, name: str, value, expected: str):
 class GridConfig:
     """The VDM grid: resolution (pixels = vertices per side), initial shape and region mask."""
 
-    resolution: int = 512
-    init: str = "zero"  # 'zero', 'spike' or the path of an EXR VDM / PNG shape map
-    mask: str = ""  # grey PNG, white = free to move; '' for none
-    mask_ratio: float = 1.0  # fraction of the iterations during which the mask holds
+    resolution: int = option(512, "--resolution", "VDM pixels per side")
+    init: str = option("zero", "--init", "initial shape: zero, spike, or an EXR VDM / PNG shape map")
+    init_axes: str = option("blender", "--init-axes", "channels of an --init file: blender (R = X, G = Y, "
+                            "B = normal) or text2vdm (the authors' shape maps and EXRs)", AXES_PRESETS[:2])
+    mask: str = option("", "--mask", "grey PNG region mask, white = free to move (square); none by default")
+    mask_ratio: float = option(1.0, "--mask-ratio", "fraction of the iterations during which the mask holds "
+                               "(0.5 for surface details, 1 for geometric structures)")
 
     def __post_init__(self):
         _require(isinstance(self.resolution, int) and self.resolution >= MIN_RESOLUTION, "resolution",
                  self.resolution, f"an integer of at least {MIN_RESOLUTION}")
-        _require(0.0 <= self.mask_ratio <= 1.0, "mask_ratio", self.mask_ratio, "a fraction in [0, 1]")
+        _require(isinstance(self.init, str), "init", self.init, "zero, spike or a file path")
+        _require(self.init_axes in AXES_PRESETS[:2], "init_axes", self.init_axes, "blender or text2vdm")
+        _require(isinstance(self.mask, str), "mask", self.mask, "a PNG path or '' for none")
+        _require(_number(self.mask_ratio) and 0.0 <= self.mask_ratio <= 1.0, "mask_ratio", self.mask_ratio,
+                 "a fraction in [0, 1]")
 
 
 @dataclass(frozen=True)
 class RenderConfig:
     """Cameras and normal maps per iteration (paper section 4; radius and fov from the release)."""
 
-    resolution: int = 512
-    views: int = 4
+    resolution: int = option(512, "--render-res", "normal-map pixels per side")
+    views: int = option(4, "--views", "cameras per iteration")
     fov: float = 45.0  # degrees
     radius: float = 2.8  # brush radii from the centre
     elevation_min: float = 0.0  # degrees
     elevation_max: float = 60.0
-    device: str = "cpu"
+    device: str = option("cpu", "--device", "cpu (Mitsuba llvm) or cuda (Mitsuba cuda)", ("cpu", "cuda"))
 
     def __post_init__(self):
         _require(isinstance(self.resolution, int) and self.resolution >= MIN_RESOLUTION, "render_resolution",
                  self.resolution, f"an integer of at least {MIN_RESOLUTION}")
         _require(isinstance(self.views, int) and self.views >= 1, "views", self.views, "at least 1")
-        _require(0 < self.fov < 180, "fov", self.fov, "degrees in (0, 180)")
-        _require(self.radius > 1.5, "radius", self.radius, "more than 1.5 brush radii (outside the brush)")
-        _require(0 <= self.elevation_min <= self.elevation_max < 90, "elevation_min/elevation_max",
+        _require(_number(self.fov) and 0 < self.fov < 180, "fov", self.fov, "degrees in (0, 180)")
+        _require(_number(self.radius) and self.radius > 1.5, "radius", self.radius,
+                 "more than 1.5 brush radii (outside the brush)")
+        _require(_number(self.elevation_min) and _number(self.elevation_max)
+                 and 0 <= self.elevation_min <= self.elevation_max < 90, "elevation_min/elevation_max",
                  (self.elevation_min, self.elevation_max), "0 <= min <= max < 90 degrees")
         _require(self.device in ("cpu", "cuda"), "device", self.device, "'cpu' or 'cuda'")
 
@@ -67,28 +99,36 @@ class RenderConfig:
 class OptimConfig:
     """Sobolev-preconditioned uniform Adam (authors' release: lr 0.005, x0.9 / 500, clip 20, seed 201)."""
 
-    iterations: int = 10000
-    lr: float = 0.005
-    lam: float = 15.0  # lambda of (I + lambda L)
-    laplacian: str = "cotangent"  # of the initial mesh, as in the release; or 'combinatorial'
+    iterations: int = option(10000, "--iterations", "optimisation steps")
+    lr: float = option(0.005, "--lr", "learning rate on u")
+    lam: float = option(15.0, "--lambda", "Sobolev lambda of (I + lambda L)")
+    laplacian: str = option("cotangent", "--laplacian", "of the initial mesh, as in the release; or combinatorial",
+                            LAPLACIANS)
     lr_decay: float = 0.9
     lr_decay_every: int = 500
     grad_clip: float = 20.0  # max gradient norm on u
-    seed: int = 201
+    seed: int = option(201, "--seed", "random seed (the authors')")
     # Baseline, not the method: weight W of W * sum_i |(L (v - v0))_i|^2 added to the loss, L the
     # Laplacian above, v0 the initial grid (vdm_mitsuba.regularize); meant with lam = 0. 0 = off.
-    laplacian_reg: float = 0.0
+    laplacian_reg: float = option(0.0, "--laplacian-reg", "add W * sum |L (v - v0)|^2 to the loss: the "
+                                  "regularised baseline, with --lambda 0 (0 = off)")
 
     def __post_init__(self):
         _require(isinstance(self.iterations, int) and self.iterations >= 1, "iterations", self.iterations,
                  "at least 1")
-        _require(self.lr > 0, "lr", self.lr, "a positive learning rate")
-        _require(self.lam >= 0, "lambda", self.lam, "a non-negative number")
+        _require(_number(self.lr) and self.lr > 0, "lr", self.lr, "a positive learning rate")
+        _require(_number(self.lam) and self.lam >= 0, "lambda", self.lam, "a non-negative number")
         _require(self.laplacian in LAPLACIANS, "laplacian", self.laplacian, " or ".join(LAPLACIANS))
-        _require(0 < self.lr_decay <= 1, "lr_decay", self.lr_decay, "a factor in (0, 1]")
-        _require(self.lr_decay_every >= 1, "lr_decay_every", self.lr_decay_every, "at least 1")
-        _require(self.grad_clip > 0, "grad_clip", self.grad_clip, "a positive norm")
-        _require(self.laplacian_reg >= 0, "laplacian_reg", self.laplacian_reg, "a non-negative weight")
+        _require(_number(self.lr_decay) and 0 < self.lr_decay <= 1, "lr_decay", self.lr_decay, "a factor in (0, 1]")
+        _require(isinstance(self.lr_decay_every, int) and self.lr_decay_every >= 1, "lr_decay_every",
+                 self.lr_decay_every, "at least 1")
+        _require(_number(self.grad_clip) and self.grad_clip > 0, "grad_clip", self.grad_clip, "a positive norm")
+        _require(isinstance(self.seed, int), "seed", self.seed, "an integer")
+        _require(_number(self.laplacian_reg) and self.laplacian_reg >= 0, "laplacian_reg", self.laplacian_reg,
+                 "a non-negative weight")
+
+
+MATCHES = ("normals", "surface", "both")
 
 
 @dataclass(frozen=True)
@@ -96,23 +136,14 @@ class FitConfig:
     """What ``fit`` matches: the target's normal maps, its surface (nearest points), or both."""
 
     target: str = ""
-    match: str = "both"  # 'normals', 'surface' or 'both'
+    match: str = option("both", "--match", "match the target's normal maps, its surface, or both", MATCHES)
     surface_weight: float = 1.0
 
     def __post_init__(self):
-        _require(self.match in ("normals", "surface", "both"), "match", self.match, "normals, surface or both")
-        _require(self.surface_weight >= 0, "surface_weight", self.surface_weight, "a non-negative weight")
-
-
-GUIDANCE_NAMES = ("se-sds", "sds", "csd")
-# The UNet's and VAE's number format. auto: fp16 on CUDA (as the authors run), fp32 on the CPU;
-# bf16 about halves the CPU's guidance time (measured), at coarser noise predictions.
-PRECISIONS = ("auto", "fp32", "bf16", "fp16")
-DEFAULT_MODEL = "stabilityai/stable-diffusion-2-1-base"  # the model the authors use
-# Text2VDM's release wraps every prompt like this; the negative prompt is its unconditional.
-TEMPLATE = ("a DSLR normal map of a {prompt}, 3d model, best quality, high quality, "
-            "extremely detailed, good geometry")
-NEGATIVE_PROMPT = "worst quality, low quality, bad geometry"
+        _require(isinstance(self.target, str), "target", self.target, "a file path")
+        _require(self.match in MATCHES, "match", self.match, "normals, surface or both")
+        _require(_number(self.surface_weight) and self.surface_weight >= 0, "surface_weight", self.surface_weight,
+                 "a non-negative weight")
 
 
 @dataclass(frozen=True)
@@ -124,17 +155,33 @@ class GuidanceConfig:
     """
 
     prompt: str = ""
-    name: str = "se-sds"  # 'se-sds' (Compel-weighted, the paper's), 'sds' or 'csd'
-    model: str = DEFAULT_MODEL  # hub id or local diffusers folder
-    cfg_scale: float = 100.0
-    use_template: bool = True
-    negative_prompt: str = NEGATIVE_PROMPT
-    precision: str = "auto"  # one of PRECISIONS
+    name: str = option("se-sds", "--guidance", "se-sds (Compel-weighted, the paper's), sds or csd", GUIDANCE_NAMES)
+    model: str = option(DEFAULT_MODEL, "--model", "Stable Diffusion hub id or local diffusers folder")
+    cfg_scale: float = option(100.0, "--cfg-scale", "classifier-free guidance scale")
+    use_template: bool = option(True, "--no-template", "use the prompt as given, without the authors' "
+                                "'a DSLR normal map of a ...' template", invert=True)
+    negative_prompt: str = option(NEGATIVE_PROMPT, "--negative-prompt", "unconditional prompt")
+    precision: str = option("auto", "--precision", "UNet/VAE numbers: auto = fp16 on CUDA, fp32 on CPU; "
+                            "bf16 about halves CPU time", PRECISIONS)
 
     def __post_init__(self):
-        _require(bool(self.prompt.strip()), "prompt", self.prompt, "a non-empty text")
+        _require(isinstance(self.prompt, str) and bool(self.prompt.strip()), "prompt", self.prompt,
+                 "a non-empty text")
         _require(self.name in GUIDANCE_NAMES, "guidance", self.name, " or ".join(GUIDANCE_NAMES))
+        _require(isinstance(self.model, str) and bool(self.model), "model", self.model,
+                 "a hub id or a diffusers folder")
+        _require(_number(self.cfg_scale), "cfg_scale", self.cfg_scale, "a number")
+        _require(isinstance(self.use_template, bool), "use_template", self.use_template, "true or false")
+        _require(isinstance(self.negative_prompt, str), "negative_prompt", self.negative_prompt, "a text")
         _require(self.precision in PRECISIONS, "precision", self.precision, " or ".join(PRECISIONS))
+
+
+def _number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+SECTIONS = {"grid": GridConfig, "render": RenderConfig, "optim": OptimConfig, "fit": FitConfig,
+            "guidance": GuidanceConfig}
 
 
 @dataclass(frozen=True)
@@ -161,32 +208,25 @@ class RunConfig:
                 if theirs.get(section, {}).get(key) != value]
 
     def to_toml(self) -> str:
-        lines = []
-        for section, values in self.to_dict().items():
-            lines.append(f"[{section}]")
-            lines += [f"{key} = {_toml_value(value)}" for key, value in values.items()]
-            lines.append("")
-        return "\n".join(lines)
+        return tomli_w.dumps(self.to_dict())
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "config") -> "RunConfig":
-        sections = {"grid": GridConfig, "render": RenderConfig, "optim": OptimConfig, "fit": FitConfig,
-                    "guidance": GuidanceConfig}
-        unknown = set(data) - set(sections)
+        unknown = set(data) - set(SECTIONS)
         if unknown:
-            raise InputError(f"{source}: unknown section(s) {', '.join(sorted(unknown))}; expected {', '.join(sections)}")
+            raise InputError(f"{source}: unknown section(s) {', '.join(sorted(unknown))}; expected {', '.join(SECTIONS)}")
         built = {}
         for name, values in data.items():
-            known = {f.name for f in dataclasses.fields(sections[name])}
+            if not isinstance(values, dict):
+                raise InputError(f"{source}: {name} = {values!r}: expected a [{name}] table of fields")
+            known = {f.name for f in dataclasses.fields(SECTIONS[name])}
             bad = set(values) - known
             if bad:
                 raise InputError(f"{source}: unknown field(s) {', '.join(f'{name}.{b}' for b in sorted(bad))}")
-            if not isinstance(values, dict):
-                raise InputError(f"{source}: [{name}] must be a table of fields")
             try:
-                built[name] = sections[name](**values)
-            except TypeError as err:
-                raise InputError(f"{source}: [{name}]: {err}") from None
+                built[name] = SECTIONS[name](**values)
+            except InputError as err:
+                raise InputError(f"{source}: [{name}] {err}") from None
         return cls(**built)
 
     @classmethod
@@ -194,13 +234,80 @@ class RunConfig:
         path = Path(path)
         try:
             return cls.from_dict(tomllib.loads(path.read_text()), str(path))
-        except (OSError, tomllib.TOMLDecodeError) as err:
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
             raise InputError(f"{path}: expected a readable TOML config ({err})") from None
 
 
-def _toml_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return repr(value)
-    return '"' + str(value).replace("\\", "\\\\").replace('"', '\\"') + '"'
+# --- run options: the fields of fit and generate that a flag or a keyword sets ---
+
+COMMAND_SECTIONS = {"generate": ("grid", "render", "optim", "guidance"), "fit": ("grid", "render", "optim", "fit")}
+# fit converges in hundreds of steps on coarser renders; generate keeps the paper's settings.
+COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 1000, "lr": 0.03}, "render": {"resolution": 256}},
+                    "generate": {}}
+
+
+class RunOption(NamedTuple):
+    """One run option: ``--flag`` on the command line, ``keyword`` in the API, ``section.field`` in TOML."""
+
+    keyword: str
+    flag: str
+    section: str
+    field: str
+    type: type
+    default: object  # the command's default
+    help: str
+    choices: tuple | None
+    invert: bool  # a switch: given, it sets the field to False
+
+
+def run_options(command: str) -> list[RunOption]:
+    """The options of ``fit`` or ``generate``, with that command's defaults."""
+    options = []
+    for section in COMMAND_SECTIONS[command]:
+        for f in dataclasses.fields(SECTIONS[section]):
+            if "flag" not in f.metadata:
+                continue
+            flag = f.metadata["flag"]
+            keyword = "lam" if flag == "--lambda" else flag[2:].replace("-", "_")
+            default = COMMAND_DEFAULTS[command].get(section, {}).get(f.name, f.default)
+            options.append(RunOption(keyword, flag, section, f.name, f.type, default, f.metadata["help"],
+                                     f.metadata["choices"], f.metadata["invert"]))
+    return options
+
+
+def resolve_config(command: str, positional: str, config=None, **given) -> RunConfig:
+    """The RunConfig of a ``fit`` (positional = target) or ``generate`` (positional = prompt) run.
+
+    Lowest first: the dataclass defaults, the command's defaults, ``config`` (a TOML path, a dict
+    or a RunConfig, the same fields as the OUT.toml a run writes), then ``given`` run options by
+    keyword (see ``run_options``); an unknown keyword is a TypeError naming it.
+    """
+    options = {option.keyword: option for option in run_options(command)}
+    unknown = sorted(set(given) - set(options))
+    if unknown:
+        raise TypeError(f"{command}() got unexpected keyword argument(s) {', '.join(map(repr, unknown))}")
+    data = {section: dict(values) for section, values in COMMAND_DEFAULTS[command].items()}
+    source = "options"
+    if config is not None:
+        source = str(config) if isinstance(config, (str, Path)) else "config"
+        if isinstance(config, RunConfig):
+            loaded = config.to_dict()
+        elif isinstance(config, dict):
+            loaded = config
+        else:
+            try:
+                loaded = tomllib.loads(Path(config).read_text())
+            except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+                raise InputError(f"--config {config}: expected a readable TOML file ({err})") from None
+        for section, values in loaded.items():
+            if not isinstance(values, dict):
+                raise InputError(f"--config {source}: {section} = {values!r}: expected a [{section}] table of fields")
+            data.setdefault(section, {}).update(values)
+    for keyword, value in given.items():
+        option = options[keyword]
+        data.setdefault(option.section, {})[option.field] = (not value) if option.invert else value
+    section, key = {"fit": ("fit", "target"), "generate": ("guidance", "prompt")}[command]
+    if positional is not None:
+        data.setdefault(section, {})[key] = str(positional)
+    data.setdefault(section, {})
+    return RunConfig.from_dict(data, source)

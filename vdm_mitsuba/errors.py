@@ -9,11 +9,13 @@ class InputError(ValueError):
 
 
 class Interrupted(Exception):
-    """The run stopped early on request; its checkpoint is saved."""
+    """The run stopped early on request (Ctrl-C, SIGTERM, or its callback); its checkpoint is saved
+    when it had one. ``brush`` is the brush as it stood (a vdm_mitsuba.Brush)."""
 
-    def __init__(self, iteration: int, checkpoint: Path):
-        super().__init__(f"stopped at iteration {iteration}; checkpoint saved to {checkpoint}")
-        self.iteration, self.checkpoint = iteration, checkpoint
+    def __init__(self, iteration: int, checkpoint: Path | None, brush=None):
+        kept = f"checkpoint saved to {checkpoint}" if checkpoint is not None else "no checkpoint kept"
+        super().__init__(f"stopped at iteration {iteration}; {kept}")
+        self.iteration, self.checkpoint, self.brush = iteration, checkpoint, brush
 
 
 def exit_status(name: str, work: Callable[[], int], to_continue: str, after_ctrl_c: str) -> int:

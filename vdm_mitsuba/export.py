@@ -78,12 +78,24 @@ def prepare(vdm: np.ndarray, resolution: int | None = None, source: str = "blend
 def export_brush(source_path, out, resolution: int | None = None, half: bool = False, source: str = "blender",
                  target: str = "blender", flip_x: bool = False, flip_y: bool = False, fade_width: float = 0.1,
                  ply=None, obj=None) -> dict:
-    """Reads ``source_path``, writes ``out`` (and ``ply`` / ``obj`` meshes); returns what was written.
+    """Reads ``source_path`` (channels of preset ``source``) and exports it with ``export_vdm``."""
+    axes.check_preset(source, "--in-axes")
+    outputs = [check_output_path(p).resolve() for p in (out, ply, obj) if p is not None]  # before reading
+    if Path(source_path).resolve() in outputs:
+        raise InputError(f"{out}: the input and the outputs must be different files")
+    vdm = axes.to_blender(read_exr(source_path), source)
+    return export_vdm(vdm, out, resolution, half, target, flip_x, flip_y, fade_width, ply, obj, str(source_path))
+
+
+def export_vdm(vdm: np.ndarray, out, resolution: int | None = None, half: bool = False, target: str = "blender",
+               flip_x: bool = False, flip_y: bool = False, fade_width: float = 0.1, ply=None, obj=None,
+               name: str = "brush") -> dict:
+    """Writes an (R, R, 3) brush in Blender's channels as ``out`` (and ``ply`` / ``obj`` meshes);
+    returns what was written.
 
     The meshes are the grid of the written brush in Blender's convention whatever ``target`` is:
     one vertex per pixel, brush radii, +Z the normal (what ZBrush makes a brush from).
     """
-    axes.check_preset(source, "--in-axes")
     axes.check_preset(target, "--axes")
     check_fade_width(fade_width)
     if resolution is not None:
@@ -93,10 +105,9 @@ def export_brush(source_path, out, resolution: int | None = None, half: bool = F
     outputs = [check_output_path(p) for p in (out, ply, obj) if p is not None]
     if Path(out).suffix.lower() != ".exr":
         raise InputError(f"{out}: expected an output file name ending in .exr")
-    if len({p.resolve() for p in outputs + [Path(source_path)]}) < len(outputs) + 1:
-        raise InputError(f"{out}: the input and the outputs must be different files")
-    vdm = prepare(read_exr(source_path), resolution, source, fade_width,
-                  need_zero_border=target != "text2vdm", name=str(source_path))
+    if len({p.resolve() for p in outputs}) < len(outputs):
+        raise InputError(f"{out}: the outputs must be different files")
+    vdm = prepare(vdm, resolution, "blender", fade_width, need_zero_border=target != "text2vdm", name=name)
     vertices, faces = vdm_to_vertices(vdm), grid_faces(vdm.shape[0])
     # Meshes first: the EXR is the main result and appears last, only when everything else worked.
     if ply is not None:

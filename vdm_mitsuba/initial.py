@@ -33,9 +33,22 @@ def spike_vdm(resolution: int, height: float = SPIKE_HEIGHT, radius: float = SPI
     return vdm
 
 
-def load_initial_vdm(path, resolution: int) -> np.ndarray:
-    """A user VDM from an EXR (brush radii, as written) or a PNG shape map (0..1, paper convention)."""
+# The authors' shape maps add 0.8 x value / 255 to their vertex (x, y, z), y their normal (SPEC section 2).
+TEXT2VDM_SHAPE_SCALE = 0.8
+
+
+def load_initial_vdm(path, resolution: int, axes: str = "blender") -> np.ndarray:
+    """(R, R, 3) a user VDM: an EXR (brush radii, as written) or a PNG shape map, resampled.
+
+    ``axes`` names the file's channels. ``blender``: EXR as Blender reads it; PNG values in [0, 1]
+    (the paper's convention), R = X, G = Y, B = normal, full strength. ``text2vdm``: the authors'
+    files: their EXRs (normal in G, see vdm_mitsuba.axes) and their shape maps, which their code
+    reads with OpenCV as B, G, R and scales by 0.8, so X = -0.8 B, Y = 0.8 R, normal = 0.8 G.
+    """
+    from .axes import check_preset, to_blender
+
     path = Path(path)
+    check_preset(axes, "--init-axes")
     if path.suffix.lower() == ".exr":
         vdm = read_exr(path)
     elif path.suffix.lower() == ".png":
@@ -43,18 +56,20 @@ def load_initial_vdm(path, resolution: int) -> np.ndarray:
         if pixels.ndim != 3 or pixels.shape[2] not in (3, 4):
             raise InputError(f"{path}: expected an RGB shape map (R = X, G = Y, B = normal), got shape {pixels.shape}")
         vdm = check_vdm(pixels, str(path))
+        if axes == "text2vdm":  # (x, y, z) of their vertex = 0.8 (B, G, R) of the file
+            vdm = TEXT2VDM_SHAPE_SCALE * vdm[..., ::-1]
     else:
         raise InputError(f"{path}: expected an .exr VDM or a .png shape map")
-    return zero_border(resample(vdm, resolution))
+    return zero_border(resample(to_blender(vdm, axes), resolution))
 
 
-def initial_vdm(init: str, resolution: int) -> np.ndarray:
-    """The initial VDM named by ``init``: 'zero', 'spike' or a file path."""
+def initial_vdm(init: str, resolution: int, axes: str = "blender") -> np.ndarray:
+    """The initial VDM named by ``init``: 'zero', 'spike' or a file path in ``axes``' channels."""
     if init == "zero":
         return zero_vdm(resolution)
     if init == "spike":
         return spike_vdm(resolution)
-    return load_initial_vdm(init, resolution)
+    return load_initial_vdm(init, resolution, axes)
 
 
 def load_mask(path, resolution: int) -> np.ndarray:

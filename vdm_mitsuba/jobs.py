@@ -1,68 +1,89 @@
-"""Whole jobs behind the CLI: build the stages from a RunConfig, run, bake, write.
+"""Running an optimisation as a job: outputs, snapshots, checkpoints, stop requests.
 
-A run writes OUT.exr and its resolved config OUT.toml, each atomically. While it runs it can
-write snapshots (OUT_snapshots/iter_NNNNNN.exr and .png) and keeps a checkpoint
-(OUT.checkpoint.npz) at each snapshot and whenever it stops early: Ctrl-C or SIGTERM finish
-the current iteration, save the checkpoint and exit; ``--resume`` continues from it to the same
-result as an uninterrupted run.
+A run with an ``out`` writes OUT.exr and its resolved config OUT.toml, each atomically. While
+it runs it can write snapshots (OUT_snapshots/iter_NNNNNN.exr and .png) and keeps a checkpoint
+(OUT.checkpoint.npz, or the one given) at each snapshot and whenever it stops early: Ctrl-C or
+SIGTERM finish the current iteration, save the checkpoint and raise ``Interrupted``; resuming
+continues from it to the same result as an uninterrupted run.
 """
 import contextlib
 import signal
+import threading
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
+from .brush import Brush
 from .config import RunConfig
 from .errors import InputError, Interrupted
 from .files import atomic_path, check_output_path, write_exr, write_png
 from .grid import grid_faces, vdm_to_vertices
 from .initial import initial_vdm, load_mask
 from .loop import Optimisation
-from .meshes import symmetric_surface_distance
+from .sobolev import mesh_laplacian
+
+# callback(iteration, loss, brush so far) -> False to stop the run (its checkpoint saved)
+Callback = Callable[[int, float, Brush], object]
 
 
 @dataclass(frozen=True)
 class Outputs:
-    """Where a run writes, and how: from OUT.exr the config, checkpoint and snapshot paths."""
+    """Where a run writes: OUT.exr (or nothing), its config, checkpoint and snapshots.
 
-    vdm: Path
+    checkpoint: defaults to OUT.checkpoint.npz; without either, a stop keeps no checkpoint.
+    snapshot_every: iterations between snapshots (written only with ``vdm``) and checkpoints.
+    """
+
+    vdm: Path | None = None
     half: bool = False
     snapshot_every: int = 0  # iterations; 0 for none
+    checkpoint_path: Path | None = None
     resume: bool = False
-    progress: bool = True
 
     def __post_init__(self):
-        out = check_output_path(self.vdm)
-        if out.suffix.lower() != ".exr":
-            raise InputError(f"--out {out}: expected a file name ending in .exr")
-        if self.snapshot_every < 0:
+        if self.vdm is not None:
+            out = check_output_path(self.vdm)
+            if out.suffix.lower() != ".exr":
+                raise InputError(f"--out {out}: expected a file name ending in .exr")
+            object.__setattr__(self, "vdm", out)
+        if self.checkpoint_path is not None:
+            object.__setattr__(self, "checkpoint_path", check_output_path(self.checkpoint_path))
+        if not (isinstance(self.snapshot_every, int) and self.snapshot_every >= 0):
             raise InputError(f"--snapshot-every {self.snapshot_every}: expected 0 (none) or a positive count")
+        if self.resume and self.checkpoint is None:
+            raise InputError("--resume: expected a checkpoint to resume from (give out= or checkpoint=)")
 
     @property
-    def config(self) -> Path:
-        return self.vdm.with_suffix(".toml")
+    def config(self) -> Path | None:
+        return None if self.vdm is None else self.vdm.with_suffix(".toml")
 
     @property
-    def checkpoint(self) -> Path:
-        return self.vdm.with_suffix(".checkpoint.npz")
+    def checkpoint(self) -> Path | None:
+        if self.checkpoint_path is not None:
+            return self.checkpoint_path
+        return None if self.vdm is None else self.vdm.with_suffix(".checkpoint.npz")
 
     @property
-    def snapshots(self) -> Path:
-        return self.vdm.with_name(self.vdm.stem + "_snapshots")
+    def snapshots(self) -> Path | None:
+        return None if self.vdm is None else self.vdm.with_name(self.vdm.stem + "_snapshots")
 
 
 def build_optimisation(config: RunConfig, loss_term) -> Optimisation:
+    """The Optimisation of ``config`` under ``loss_term`` (wrapped by the regularised baseline when
+    ``optim.laplacian_reg`` > 0)."""
     grid = config.grid
-    vertices0 = vdm_to_vertices(initial_vdm(grid.init, grid.resolution))
+    vertices0 = vdm_to_vertices(initial_vdm(grid.init, grid.resolution, grid.init_axes))
     mask = load_mask(grid.mask, grid.resolution) if grid.mask else None
-    run = Optimisation(vertices0, grid.resolution, loss_term, config.optim, config.render, mask, grid.mask_ratio)
+    laplacian = mesh_laplacian(config.optim.laplacian, vertices0, grid_faces(grid.resolution))
     if config.optim.laplacian_reg > 0:  # the regularised baseline (paper's comparisons), off by default
         from .regularize import LaplacianRegularization
 
-        run.loss_term = LaplacianRegularization(loss_term, run.laplacian, vertices0, config.optim.laplacian_reg)
-    return run
+        loss_term = LaplacianRegularization(loss_term, laplacian, vertices0, config.optim.laplacian_reg)
+    return Optimisation(vertices0, grid.resolution, loss_term, config.optim, config.render, laplacian, mask,
+                        grid.mask_ratio)
 
 
 def save_checkpoint(path: Path, run: Optimisation, config: RunConfig) -> None:
@@ -93,8 +114,12 @@ def write_snapshot(folder: Path, run: Optimisation) -> None:
 @contextlib.contextmanager
 def stop_requests():
     """Turns the first Ctrl-C or SIGTERM into a request checked between iterations; a second
-    Ctrl-C interrupts at once."""
+    Ctrl-C interrupts at once. Signals reach only the main thread: elsewhere (a web server's
+    worker) it requests nothing, and runs stop through their callback."""
     requested = []
+    if threading.current_thread() is not threading.main_thread():
+        yield requested
+        return
 
     def request(signum, frame):
         if requested and signum == signal.SIGINT:
@@ -109,65 +134,46 @@ def stop_requests():
             signal.signal(sig, handler)
 
 
-def run_and_write(config: RunConfig, loss_term, outputs: Outputs) -> Optimisation:
-    """Runs the optimisation with snapshots and checkpoints, then writes OUT.exr and OUT.toml."""
+def run_job(config: RunConfig, loss_term, outputs: Outputs, callback: Callback | None = None) -> Brush:
+    """Runs the optimisation with snapshots, checkpoints and ``callback``, writes the outputs and
+    returns the brush. A stop (signal, or ``callback`` returning False) saves the checkpoint and
+    raises ``Interrupted`` carrying the brush so far."""
     run = build_optimisation(config, loss_term)
     if outputs.resume:
         load_checkpoint(outputs.checkpoint, run, config)
 
+    def stop():
+        if outputs.checkpoint is not None:
+            save_checkpoint(outputs.checkpoint, run, config)
+        brush = Brush(run.vdm(), config, info={"iteration": run.iteration})
+        return Interrupted(run.iteration, outputs.checkpoint, brush)
+
     with stop_requests() as requested:
         def on_step(run, loss):
             if outputs.snapshot_every and run.iteration % outputs.snapshot_every == 0:
-                write_snapshot(outputs.snapshots, run)
-                save_checkpoint(outputs.checkpoint, run, config)
-            if requested and run.iteration < config.optim.iterations:
-                save_checkpoint(outputs.checkpoint, run, config)
-                raise Interrupted(run.iteration, outputs.checkpoint)
+                if outputs.snapshots is not None:
+                    write_snapshot(outputs.snapshots, run)
+                if outputs.checkpoint is not None:
+                    save_checkpoint(outputs.checkpoint, run, config)
+            wanted = True
+            if callback is not None:
+                wanted = callback(run.iteration, loss, Brush(run.vdm(), config, info={"iteration": run.iteration}))
+            if (requested or wanted is False) and run.iteration < config.optim.iterations:
+                raise stop()
 
         try:
-            run.run(progress=outputs.progress, on_step=on_step)
+            run.run(on_step)
         except KeyboardInterrupt:  # a second Ctrl-C: the state still holds the last finished iteration
-            save_checkpoint(outputs.checkpoint, run, config)
-            raise Interrupted(run.iteration, outputs.checkpoint) from None
+            raise stop() from None
         except (Interrupted, InputError):
             raise
         except Exception:
-            if run.iteration > 0:
+            if run.iteration > 0 and outputs.checkpoint is not None:
                 save_checkpoint(outputs.checkpoint, run, config)  # a crash loses no finished iteration
             raise
-    with atomic_path(outputs.config) as tmp:
-        tmp.write_text(config.to_toml())
-    write_exr(outputs.vdm, run.vdm(), half=outputs.half)
-    outputs.checkpoint.unlink(missing_ok=True)
-    return run
-
-
-def fit_brush(config: RunConfig, outputs: Outputs) -> dict:
-    """``fit``: recover a VDM from config.fit.target; returns the distance to the target."""
-    from .fit import FitLoss, displaced_pixels, load_target
-
-    check_device(config.render.device)
-    target_vertices, target_faces, target_displaced = load_target(config.fit.target)
-    loss = FitLoss((target_vertices, target_faces), config.fit, config.render, config.grid.resolution ** 2)
-    run = run_and_write(config, loss, outputs)
-    vdm = run.vdm()
-    return symmetric_surface_distance((vdm_to_vertices(vdm), grid_faces(config.grid.resolution)),
-                                      (target_vertices, target_faces), displaced_pixels(vdm), target_displaced)
-
-
-def check_device(device: str) -> None:
-    import torch
-
-    if device == "cuda" and not torch.cuda.is_available():
-        raise InputError("--device cuda: no CUDA device is available here; use --device cpu")
-
-
-def generate_brush(config: RunConfig, outputs: Outputs) -> Optimisation:
-    """``generate``: a VDM brush from config.guidance's text prompt."""
-    from .guidance import load_components, make_guidance, model_dtype
-
-    check_device(config.render.device)
-    g = config.guidance
-    components = load_components(g.model, config.render.device, model_dtype(g.precision, config.render.device))
-    loss = make_guidance(g.name, components, g.prompt, g.cfg_scale, g.use_template, g.negative_prompt)
-    return run_and_write(config, loss, outputs)
+    brush = Brush(run.vdm(), config, info={"iteration": run.iteration})
+    if outputs.vdm is not None:
+        brush.save(outputs.vdm, half=outputs.half)
+    if outputs.checkpoint is not None:
+        outputs.checkpoint.unlink(missing_ok=True)
+    return brush

@@ -1,53 +1,17 @@
 """The optimisation loop: render, score with a pluggable loss term, precondition, step."""
-from typing import Callable, Protocol
+from typing import Callable
 
 import numpy as np
+import scipy.sparse as sp
 import torch
-from tqdm import tqdm
 
 from .adam import AdamState, uniform_adam
 from .config import OptimConfig, RenderConfig
 from .grid import border_mask, grid_faces, vertices_to_vdm
 from .render import NormalRenderer, sample_cameras
-from .sobolev import SobolevSolver, mesh_laplacian, sobolev_solver
+from .sobolev import SobolevSolver, sobolev_solver
+from .step import LossTerm, Step
 from .vdm import zero_border
-
-
-class Step:
-    """What a loss term sees at one iteration.
-
-    vertices : (V, 3) float32 grid positions in brush radii, +Z the normal; requires grad.
-    normals  : (N, R, R, 3) float32 normal maps (n + 1) / 2 over a 0.25 grey background,
-               from ``cameras``; differentiable w.r.t. ``vertices``. Given, or rendered on
-               first use by ``render(vertices, cameras, render_seed)``, so terms that never
-               look at images cost no render.
-    progress : iteration / iterations, in [0, 1).
-    generator: a torch.Generator seeded for this iteration (reproducible noise, timesteps).
-    render_seed: the sampler seed of the normals (to render a target alike).
-    """
-
-    def __init__(self, iteration: int, iterations: int, vertices: torch.Tensor, normals: torch.Tensor | None = None,
-                 cameras: list = (), generator: torch.Generator | None = None, render_seed: int = 0,
-                 render: Callable[[torch.Tensor, list, int], torch.Tensor] | None = None):
-        self.iteration, self.iterations, self.vertices = iteration, iterations, vertices
-        self.cameras, self.generator, self.render_seed = list(cameras), generator, render_seed
-        self._normals, self._render = normals, render
-
-    @property
-    def normals(self) -> torch.Tensor:
-        if self._normals is None:
-            self._normals = self._render(self.vertices, self.cameras, self.render_seed)
-        return self._normals
-
-    @property
-    def progress(self) -> float:
-        return self.iteration / self.iterations
-
-
-class LossTerm(Protocol):
-    """A loss term maps one Step to a scalar torch loss whose gradient reaches the vertices."""
-
-    def __call__(self, step: Step) -> torch.Tensor: ...
 
 
 class Optimisation:
@@ -56,15 +20,18 @@ class Optimisation:
     Each iteration: sample cameras, render normal maps, score them, take the gradient through
     the Sobolev solve, step uniform Adam on u, map back to positions (SPEC section 2).
 
-    vertices0 : (R*R, 3) initial grid positions in brush radii.  mask : (R*R,) in [0, 1] or None.
+    vertices0 : (R*R, 3) initial grid positions in brush radii.
+    laplacian : (R*R, R*R) sparse Laplacian of the initial mesh (the preconditioner's L).
+    mask      : (R*R,) in [0, 1], white = free, or None.
     """
 
     def __init__(self, vertices0: np.ndarray, resolution: int, loss_term: LossTerm, optim: OptimConfig,
-                 render: RenderConfig, mask: np.ndarray | None = None, mask_ratio: float = 1.0):
+                 render: RenderConfig, laplacian: sp.spmatrix, mask: np.ndarray | None = None,
+                 mask_ratio: float = 1.0):
         self.resolution, self.loss_term, self.optim, self.render_config = resolution, loss_term, optim, render
         faces = grid_faces(resolution)
         self.renderer = NormalRenderer(faces, len(vertices0), render.resolution, render.views, render.fov, render.device)
-        self.laplacian = mesh_laplacian(optim.laplacian, vertices0, faces)
+        self.laplacian = laplacian
         self.vertices = np.array(vertices0, np.float32)
         self.mask = None if mask is None else np.asarray(mask, np.float32).ravel()
         self.mask_until = 0 if mask is None else round(mask_ratio * optim.iterations)
@@ -110,7 +77,8 @@ class Optimisation:
                                  self.render_config.elevation, self.render_config.radius, self.render_config.fov)
         vertices = torch.from_numpy(self.vertices).to(self.device).requires_grad_(True)
         generator = torch.Generator().manual_seed(self._seed(2))
-        step = Step(self.iteration, opt.iterations, vertices, None, cameras, generator, self._seed(1), self.renderer.render)
+        step = Step(iteration=self.iteration, iterations=opt.iterations, vertices=vertices, cameras=cameras,
+                    generator=generator, render_seed=self._seed(1), render=self.renderer.render)
         loss = self.loss_term(step)
         with self.renderer.deterministic_gradients():
             loss.backward()
@@ -125,7 +93,7 @@ class Optimisation:
         if self.masked:  # grey mask values confine in differential space, as the release does
             u = self.u_init + (u - self.u_init) * self.mask[self.solver.free, None]
         vertices = self.solver.from_differential(u, self.vertices)
-        normals = None if step._normals is None else step._normals.detach().cpu()
+        normals = None if step.rendered is None else step.rendered.detach().cpu()
         self.u, self.adam, self.vertices, self.last_normals = u, adam, vertices, normals
         self.iteration += 1
         if self._mask_ends():
@@ -136,19 +104,13 @@ class Optimisation:
         """Whether the mask has held for its share of the run and iterations remain without it."""
         return self.masked and self.mask_until <= self.iteration < self.optim.iterations
 
-    def run(self, progress: bool = True, on_step=None) -> None:
-        """Steps until ``optim.iterations``, with a progress bar (loss, rate, ETA).
-
-        ``on_step(self, loss)`` is called after each iteration (snapshots, checkpoints).
-        """
-        with tqdm(total=self.optim.iterations, initial=self.iteration, disable=not progress,
-                  unit="it", dynamic_ncols=True) as bar:
-            while self.iteration < self.optim.iterations:
-                loss = self.step()
-                bar.set_postfix(loss=f"{loss:.4g}", refresh=False)
-                bar.update(1)
-                if on_step is not None:
-                    on_step(self, loss)
+    def run(self, on_step: Callable[["Optimisation", float], None] | None = None) -> None:
+        """Steps until ``optim.iterations``; ``on_step(self, loss)`` after each iteration
+        (progress, snapshots, checkpoints, stop requests)."""
+        while self.iteration < self.optim.iterations:
+            loss = self.step()
+            if on_step is not None:
+                on_step(self, loss)
 
     def vdm(self) -> np.ndarray:
         """(R, R, 3) the current displacements, border exactly zero (pinned)."""

@@ -11,7 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 import torch
 
-from .loop import LossTerm, Step
+from .step import LossTerm, Step
 
 
 class LaplacianRegularization:

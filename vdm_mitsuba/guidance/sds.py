@@ -12,7 +12,7 @@ import torch.nn.functional as F
 
 from ..config import GUIDANCE_NAMES, NEGATIVE_PROMPT
 from ..errors import InputError
-from ..loop import Step
+from ..step import Step
 from . import prompts
 from .models import DEFAULT_MODEL, DiffusionComponents
 

@@ -15,9 +15,10 @@ from .config import FitConfig, RenderConfig
 from .errors import InputError
 from .files import read_exr
 from .grid import grid_faces, vdm_to_vertices
-from .loop import Step
 from .meshes import MESH_SUFFIXES, read_mesh, surface_points
 from .render import NormalRenderer
+from .step import Step
+from .vdm import check_vdm
 
 DISPLACED = 1e-3  # radii: a vertex this far from its rest position counts as displaced
 
@@ -31,16 +32,31 @@ def load_target(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The target's vertices (V, 3), faces (F, 3) and displaced-vertex flags (V,) in brush space."""
     path = Path(path)
     if path.suffix.lower() == ".exr":
-        vdm = read_exr(path)
-        return vdm_to_vertices(vdm), grid_faces(vdm.shape[0]), displaced_pixels(vdm)
+        return target_from_arrays(read_exr(path), str(path))
     if path.suffix.lower() in MESH_SUFFIXES:
-        vertices, faces = read_mesh(path)
-        extent = np.abs(vertices[:, :2]).max()
-        if extent > 2.0:
-            raise InputError(f"{path}: expected a mesh in brush space (base on z = 0 inside the unit disk), "
-                             f"but it reaches {extent:.3g} radii from the centre; scale it first")
-        return vertices, faces, np.abs(vertices[:, 2]) > DISPLACED
+        return target_from_arrays(read_mesh(path), str(path))
     raise InputError(f"{path}: expected a VDM (.exr) or a mesh ({', '.join(MESH_SUFFIXES)})")
+
+
+def target_from_arrays(target, name: str = "target") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``load_target`` for an (H, W, 3) VDM array or a (vertices (V, 3), faces (F, 3)) mesh pair."""
+    if isinstance(target, np.ndarray):
+        vdm = check_vdm(target, name)
+        return vdm_to_vertices(vdm), grid_faces(vdm.shape[0]), displaced_pixels(vdm)
+    try:
+        vertices, faces = (np.asarray(a) for a in target)
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: expected a path, an (H, W, 3) VDM array or a (vertices, faces) pair") from None
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3 or not len(faces):
+        raise InputError(f"{name}: expected vertices (V, 3) and triangles (F, 3), got {vertices.shape} and {faces.shape}")
+    if not np.isfinite(vertices).all() or faces.min() < 0 or faces.max() >= len(vertices):
+        raise InputError(f"{name}: expected finite vertices and face indices below {len(vertices)}")
+    vertices, faces = vertices.astype(np.float32), faces.astype(np.uint32)
+    extent = np.abs(vertices[:, :2]).max()
+    if extent > 2.0:
+        raise InputError(f"{name}: expected a mesh in brush space (base on z = 0 inside the unit disk), "
+                         f"but it reaches {extent:.3g} radii from the centre; scale it first")
+    return vertices, faces, np.abs(vertices[:, 2]) > DISPLACED
 
 
 class NormalMatch:

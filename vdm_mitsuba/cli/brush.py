@@ -1,25 +1,17 @@
-"""Command-line front ends of the brush tools: export, preview, stamp, blender-brush.
+"""The brush tools' commands: export, preview, stamp, blender-brush.
 
-cli.py adds these parsers with ``add_brush_commands`` and dispatches to ``BRUSH_COMMANDS``.
 Each run function checks its output paths before reading anything and writes nothing on error.
 """
-import argparse
 from pathlib import Path
 
 import numpy as np
 
-from . import axes
-from .errors import InputError
-from .files import check_output_path, read_exr
-from .stamp import VIEWS
-
-
-def integer(text: str) -> int:
-    """argparse type for counts: a one-line error for non-integers (ranges are checked by the command)."""
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+from .. import axes
+from ..brush import Brush
+from ..errors import InputError
+from ..files import check_output_path
+from ..stamp import VIEWS
+from .args import integer, number
 
 
 def _in_axes(parser):
@@ -40,7 +32,7 @@ def add_brush_commands(commands):
     export.add_argument("--axes", default="blender", help=f"the output's channels: {', '.join(axes.PRESETS)} (default blender)")
     export.add_argument("--flip-x", action="store_true", help="negate the written R (X) component")
     export.add_argument("--flip-y", action="store_true", help="negate the written G (Y) component")
-    export.add_argument("--fade-width", type=float, default=0.1,
+    export.add_argument("--fade-width", type=number, default=0.1,
                         help="fade to exactly zero over this many brush radii inside the inscribed circle (default 0.1)")
     export.add_argument("--no-fade", dest="fade_width", action="store_const", const=0.0,
                         help="keep the brush as it is (its border must then be zero for Blender)")
@@ -62,11 +54,11 @@ def add_brush_commands(commands):
                                 description="Blender 5.0's VDM draw brush (area plane, constant falloff), dab by dab.")
     stamp.add_argument("brush", type=Path, help="brush EXR")
     stamp.add_argument("--on", required=True, help="plane (256x256 over [-1.5, 1.5]^2), sphere (unit icosphere) or a PLY/OBJ")
-    stamp.add_argument("--at", required=True, action="append", nargs=3, type=float, metavar=("X", "Y", "Z"),
+    stamp.add_argument("--at", required=True, action="append", nargs=3, type=number, metavar=("X", "Y", "Z"),
                        help="dab centre on the surface, mesh units; repeat for more dabs, applied in order")
-    stamp.add_argument("--radius", required=True, type=float, help="brush radius, mesh units")
-    stamp.add_argument("--strength", type=float, default=1.0, help="Blender's strength slider (squared, as Blender does; default 1)")
-    stamp.add_argument("--angle", type=float, default=0.0, help="brush rotation in degrees, counter-clockwise on screen (default 0)")
+    stamp.add_argument("--radius", required=True, type=number, help="brush radius, mesh units")
+    stamp.add_argument("--strength", type=number, default=1.0, help="Blender's strength slider (squared, as Blender does; default 1)")
+    stamp.add_argument("--angle", type=number, default=0.0, help="brush rotation in degrees, counter-clockwise on screen (default 0)")
     stamp.add_argument("--view", default="top", help="Blender view the dabs are made in: "
                        f"{', '.join(VIEWS)} (default top: brush X = +X on a +Z surface)")
     _in_axes(stamp)
@@ -86,13 +78,13 @@ def _check_suffix(path: Path, suffixes: tuple, what: str) -> Path:
     return check_output_path(path)
 
 
-def _read_brush(args) -> np.ndarray:
+def _read_brush(args) -> Brush:
     axes.check_preset(args.in_axes, "--in-axes")
-    return axes.to_blender(read_exr(args.brush), args.in_axes)
+    return Brush.load(args.brush, args.in_axes)
 
 
 def run_export(args) -> int:
-    from .export import export_brush
+    from ..export import export_brush
 
     for path, suffix in ((args.ply, ".ply"), (args.obj, ".obj")):
         if path is not None:
@@ -106,7 +98,7 @@ def run_export(args) -> int:
 
 
 def run_preview(args) -> int:
-    from .preview import preview_brush
+    from ..preview import preview_brush
 
     _check_suffix(args.out, (".png",), "a PNG file name")
     if args.turntable is not None:
@@ -114,14 +106,14 @@ def run_preview(args) -> int:
     for flag, value in (("--views", args.views), ("--columns", args.columns), ("--size", args.size), ("--frames", args.frames)):
         if value < 1:
             raise InputError(f"{flag} {value}: expected a positive number")
-    preview_brush(_read_brush(args), args.out, args.views, args.columns, args.size, args.turntable, args.frames)
+    preview_brush(_read_brush(args).vdm, args.out, args.views, args.columns, args.size, args.turntable, args.frames)
     print(f"wrote {args.out}" + (f" and {args.turntable}" if args.turntable else ""))
     return 0
 
 
 def run_stamp(args) -> int:
-    from .meshes import MESH_SUFFIXES, read_mesh, write_mesh
-    from .stamp import Dab, builtin_mesh, stamp
+    from ..meshes import MESH_SUFFIXES, read_mesh, write_mesh
+    from ..stamp import Dab, builtin_mesh, stamp
 
     _check_suffix(args.out, MESH_SUFFIXES, "a mesh file name")
     if args.png is not None:
@@ -130,19 +122,19 @@ def run_stamp(args) -> int:
         raise InputError(f"--view {args.view!r}: expected one of {', '.join(VIEWS)}")
     if not args.radius > 0:
         raise InputError(f"--radius {args.radius:g}: expected a positive radius in mesh units")
-    vdm = _read_brush(args)
+    vdm = _read_brush(args).vdm
     vertices, faces = builtin_mesh(args.on) if args.on in ("plane", "sphere") else read_mesh(args.on)
     dabs = [Dab(tuple(at), args.radius, args.strength, np.deg2rad(args.angle)) for at in args.at]
     moved, frames = stamp(vertices, faces, vdm, dabs, VIEWS[args.view])
     sheet = None
     if args.png is not None:
-        from .preview import contact_sheet, shaded_views
+        from ..preview import contact_sheet, shaded_views
 
         views = shaded_views(moved, faces, 4, 384, center=dabs[0].location, frame=frames[0], distance=2.8 * args.radius)
         sheet = contact_sheet(views, 2)
     write_mesh(args.out, moved, faces)
     if sheet is not None:
-        from .files import write_png
+        from ..files import write_png
 
         write_png(args.png, sheet)
     print(f"wrote {args.out}" + (f" and {args.png}" if args.png else "") + f" ({len(dabs)} dab{'s' * (len(dabs) > 1)})")
@@ -150,7 +142,7 @@ def run_stamp(args) -> int:
 
 
 def run_blender_brush(args) -> int:
-    from .blender import write_brush_script
+    from ..blender import write_brush_script
 
     write_brush_script(args.brush, check_output_path(args.out), args.name)
     print(f"wrote {args.out}: in Blender, select a mesh, open it in the Text Editor and Run Script")

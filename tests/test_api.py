@@ -1,0 +1,169 @@
+"""The public Python API: ``import vdm_mitsuba as vm`` on the tiny model, against the CLI."""
+import inspect
+
+import numpy as np
+import pytest
+
+import vdm_mitsuba as vm
+from vdm_mitsuba.cli import main
+from vdm_mitsuba.config import RunConfig, run_options
+from vdm_mitsuba.files import read_exr
+from vdm_mitsuba.initial import spike_vdm
+from vdm_mitsuba.stamp import VIEWS, Dab, builtin_mesh, stamp
+
+SMALL = {"resolution": 16, "render_res": 32, "views": 2}
+pytestmark = pytest.mark.usefixtures("one_thread")
+
+
+@pytest.fixture(scope="module")
+def guide(tiny_model):
+    return vm.load_guide(str(tiny_model))
+
+
+def test_public_names_are_importable_and_listed():
+    for name in vm.__all__:
+        assert getattr(vm, name) is not None
+    with pytest.raises(AttributeError):
+        vm.no_such_name  # noqa: B018
+
+
+def test_every_cli_flag_is_a_keyword_with_the_clis_default():
+    for command, function in (("generate", vm.generate), ("fit", vm.fit)):
+        signature = inspect.signature(function)
+        for option in run_options(command):
+            assert option.keyword in signature.parameters, option
+            shown = signature.parameters[option.keyword].default
+            assert shown == ((not option.default) if option.invert else option.default), option
+    assert inspect.signature(vm.generate).parameters["lam"].default == 15.0
+    assert inspect.signature(vm.fit).parameters["iterations"].default == 1000  # fit's own default
+
+
+def test_unknown_keyword_is_a_type_error_naming_it(tiny_model):
+    with pytest.raises(TypeError, match="render_resolution"):
+        vm.generate("a horn", model=str(tiny_model), render_resolution=64)
+
+
+def test_bad_input_is_an_input_error_with_the_clis_message(tiny_model, capsys):
+    with pytest.raises(vm.InputError, match="iterations = 0: expected at least 1") as raised:
+        vm.generate("a horn", model=str(tiny_model), iterations=0)
+    assert isinstance(raised.value, ValueError)
+    assert main(["generate", "a horn", "--model", str(tiny_model), "--out", "x.exr", "--iterations", "0"]) == 2
+    assert str(raised.value) in capsys.readouterr().err
+
+
+def test_a_shared_guide_carries_nothing_from_one_run_to_the_next(guide):
+    first = vm.generate("A horn++ of a deer", guide=guide, iterations=3, **SMALL)
+    vm.generate("a dragon scale", guide=guide, iterations=2, init="spike", **SMALL)  # something else between
+    again = vm.generate("A horn++ of a deer", guide=guide, iterations=3, **SMALL)
+    assert np.abs(first.vdm).max() > 0
+    assert np.array_equal(first.vdm, again.vdm)
+    assert first.config.guidance.prompt == "A horn++ of a deer" and first.prompt == "A horn++ of a deer"
+
+
+def test_api_brush_equals_the_clis_brush_from_its_toml_bit_for_bit(guide, tmp_path):
+    brush = vm.generate("A horn++ of a deer", guide=guide, iterations=3, init="spike", out=tmp_path / "api.exr",
+                        **SMALL)
+    assert brush.path == tmp_path / "api.exr" and (tmp_path / "api.toml").is_file()
+    assert main(["generate", "--config", str(tmp_path / "api.toml"), "--out", str(tmp_path / "cli.exr"),
+                 "--quiet"]) == 0
+    assert np.array_equal(read_exr(tmp_path / "api.exr"), read_exr(tmp_path / "cli.exr"))
+    assert np.array_equal(read_exr(tmp_path / "cli.exr"), brush.vdm)
+    assert (tmp_path / "api.toml").read_text() == (tmp_path / "cli.toml").read_text()
+
+
+def test_fit_from_a_vdm_array_writes_its_target_and_the_cli_reproduces_it(tmp_path):
+    target = spike_vdm(16) * 0.5
+    brush = vm.fit(target, iterations=3, resolution=16, render_res=32, views=1, out=tmp_path / "a.exr")
+    assert read_exr(tmp_path / "a.target.exr").tolist() == target.tolist()
+    assert brush.info["distance"]["mean"] >= 0
+    assert main(["fit", str(tmp_path / "a.target.exr"), "--config", str(tmp_path / "a.toml"),
+                 "--out", str(tmp_path / "b.exr"), "--quiet"]) == 0
+    assert np.array_equal(read_exr(tmp_path / "a.exr"), read_exr(tmp_path / "b.exr"))
+
+
+def test_fit_from_a_mesh_pair_in_memory_writes_nothing(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    vertices, faces = vm.Brush(spike_vdm(16) * 0.5).mesh()
+    brush = vm.fit((vertices, faces), iterations=2, resolution=16, render_res=32, views=1, match="surface")
+    assert brush.path is None and list(tmp_path.iterdir()) == []
+    assert brush.vdm.shape == (16, 16, 3)
+    with pytest.raises(vm.InputError, match="vertices"):
+        vm.fit((vertices[:, :2], faces), iterations=2)
+
+
+def test_callback_sees_each_iteration_and_can_stop_with_a_checkpoint(guide, tmp_path):
+    seen = []
+
+    def callback(iteration, loss, brush):
+        seen.append((iteration, brush.vdm.shape))
+        return iteration < 2
+
+    with pytest.raises(vm.Interrupted) as stopped:
+        vm.generate("a horn", guide=guide, iterations=5, out=tmp_path / "h.exr", callback=callback, **SMALL)
+    assert seen == [(1, (16, 16, 3)), (2, (16, 16, 3))]
+    assert stopped.value.iteration == 2 and stopped.value.checkpoint == tmp_path / "h.checkpoint.npz"
+    assert stopped.value.brush.vdm.shape == (16, 16, 3) and not (tmp_path / "h.exr").exists()
+    resumed = vm.generate("a horn", guide=guide, iterations=5, out=tmp_path / "h.exr", resume=True, **SMALL)
+    whole = vm.generate("a horn", guide=guide, iterations=5, **SMALL)
+    assert np.array_equal(resumed.vdm, whole.vdm)
+    assert not (tmp_path / "h.checkpoint.npz").exists()
+
+
+def test_a_guide_refuses_a_run_that_asks_for_another_model(guide):
+    with pytest.raises(vm.InputError, match="load another guide"):
+        vm.generate("a horn", guide=guide, model="another/model")
+
+
+def test_brush_load_save_mesh_preview_stamp_export_evaluate(tmp_path):
+    brush = vm.Brush(spike_vdm(32) * 0.5)
+    with pytest.raises(vm.InputError, match="nan|NaN"):
+        vm.Brush(np.full((16, 16, 3), np.nan, np.float32))
+    brush.save(tmp_path / "s.exr")
+    loaded = vm.Brush.load(tmp_path / "s.exr")
+    assert np.array_equal(loaded.vdm, brush.vdm) and loaded.config is None
+    vertices, faces = loaded.mesh()
+    assert vertices.shape == (32 * 32, 3) and faces.shape[1] == 3
+    sheet = loaded.preview(tmp_path / "s.png", views=2, columns=2, size=32)
+    assert sheet.shape == (32, 64, 3) and (tmp_path / "s.png").is_file()
+    moved, _ = loaded.stamp(on="plane", at=[(0.2, 0, 0)], radius=0.5, angle=30)
+    plane = builtin_mesh("plane")
+    expected, _ = stamp(*plane, brush.vdm, [Dab((0.2, 0, 0), 0.5, 1.0, np.deg2rad(30))], VIEWS["top"])
+    assert np.array_equal(moved, expected) and moved[:, 2].max() > 0.1
+    written = loaded.export(tmp_path / "e.exr", resolution=128)
+    assert read_exr(written["vdm"]).shape == (128, 128, 3)
+    figures = loaded.evaluate()
+    assert figures["self_intersection"] == 0 and figures["border_zero"] and figures["clip_score"] is None
+
+
+def test_toml_round_trip_of_every_field_with_hard_prompts(tmp_path):
+    from dataclasses import fields
+
+    from vdm_mitsuba.config import FitConfig, GridConfig, GuidanceConfig, OptimConfig, RenderConfig
+
+    hard = 'A "horn"++ \\of a\ndeer, ÿ 鹿 🦌\ttab'
+    config = RunConfig(GridConfig(64, "spike", "text2vdm", "m a\\sk.png", 0.5),
+                       RenderConfig(128, 3, 40.0, 3.0, 5.0, 50.0, "cuda"),
+                       OptimConfig(7, 0.01, 3.5, "combinatorial", 0.8, 10, 5.0, 3, 0.25),
+                       FitConfig('t"arget.ply', "surface", 2.0),
+                       GuidanceConfig(hard, "csd", "some\\model", 7.5, False, "bad\nthings", "bf16"))
+    for section in ("grid", "render", "optim", "fit", "guidance"):  # every field differs from its default
+        part = getattr(config, section)
+        assert all(getattr(part, f.name) != f.default for f in fields(part)), section
+    (tmp_path / "c.toml").write_text(config.to_toml())
+    assert RunConfig.load(tmp_path / "c.toml") == config
+
+
+def test_a_value_where_a_table_belongs_is_a_one_line_error(tmp_path):
+    (tmp_path / "c.toml").write_text("grid = 5\n")
+    with pytest.raises(vm.InputError, match=r"grid = 5: expected a \[grid\] table"):
+        RunConfig.load(tmp_path / "c.toml")
+    (tmp_path / "d.toml").write_text("[grid]\nresolution = 'big'\n")
+    with pytest.raises(vm.InputError, match="resolution"):
+        RunConfig.load(tmp_path / "d.toml")
+
+
+def test_newline_prompt_brush_resumes_and_evaluates(guide, tmp_path):
+    brush = vm.generate("A horn\nof a deer", guide=guide, iterations=2, out=tmp_path / "n.exr", **SMALL)
+    assert RunConfig.load(tmp_path / "n.toml").guidance.prompt == "A horn\nof a deer"
+    assert vm.Brush.load(tmp_path / "n.exr").prompt == brush.prompt
+    assert main(["eval", str(tmp_path / "n.exr"), "--no-clip", "--out", str(tmp_path / "r")]) == 0

@@ -1,0 +1,189 @@
+"""The Python API: make brushes from text (``generate``) or from a target (``fit``).
+
+    import vdm_mitsuba as vm
+    guide = vm.load_guide("stabilityai/stable-diffusion-2-1-base", device="cuda")
+    for prompt in ["A horn++ of a deer", "A dragon scale"]:
+        vm.generate(prompt, guide=guide, out=f"{prompt}.exr")
+
+Every option of the ``generate`` and ``fit`` commands is a keyword of the same name with dashes
+as underscores (``--render-res`` -> ``render_res``, ``--lambda`` -> ``lam``), with the same
+defaults and checks (vdm_mitsuba.config.run_options). Bad input raises ``InputError``; a stop
+raises ``Interrupted``. Nothing here prints or exits: the CLI does.
+"""
+import inspect
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .brush import Brush
+from .config import DEFAULT_MODEL, GUIDANCE_NAMES, PRECISIONS, RunConfig, resolve_config, run_options
+from .errors import InputError
+from .jobs import Callback, Outputs, run_job
+
+SNAPSHOT_EVERY = {"fit": 0, "generate": 500}  # iterations between snapshots and checkpoints
+
+
+def check_device(device: str) -> None:
+    """A one-line InputError when ``device`` is 'cuda' and this machine has no CUDA."""
+    import torch
+
+    if device == "cuda" and not torch.cuda.is_available():
+        raise InputError("--device cuda: no CUDA device is available here; use --device cpu")
+
+
+@dataclass(frozen=True)
+class Guide:
+    """A diffusion model loaded once, to guide any number of ``generate`` runs.
+
+    Its modules are frozen (eval mode, no gradients of their own), so a run leaves nothing in
+    them: the same arguments give the same brush whatever ran before.
+    """
+
+    components: object  # vdm_mitsuba.guidance.DiffusionComponents
+    model: str
+    device: str = "cpu"
+    precision: str = "auto"
+    guidance: str = "se-sds"
+
+
+def load_guide(model: str = DEFAULT_MODEL, *, device: str = "cpu", precision: str = "auto",
+               guidance: str = "se-sds") -> Guide:
+    """Loads ``model`` (a hub id in the local cache, or a diffusers folder) for ``generate``.
+
+    device: 'cpu' or 'cuda'.  precision: one of PRECISIONS for the UNet and VAE.
+    guidance: the default guidance of runs with this guide (se-sds, sds or csd).
+    """
+    from .guidance import load_components, model_dtype
+
+    if device not in ("cpu", "cuda"):
+        raise InputError(f"--device {device!r}: expected cpu or cuda")
+    if precision not in PRECISIONS:
+        raise InputError(f"--precision {precision!r}: expected one of {', '.join(PRECISIONS)}")
+    if guidance not in GUIDANCE_NAMES:
+        raise InputError(f"--guidance {guidance!r}: expected one of {', '.join(GUIDANCE_NAMES)}")
+    if device == "cpu" and precision == "fp16":
+        raise InputError("--precision fp16: expected bf16 or fp32 on the CPU (fp16 is for --device cuda)")
+    check_device(device)
+    components = load_components(str(model), device, model_dtype(precision, device))
+    return Guide(components, str(model), device, precision, guidance)
+
+
+def _outputs(out, half, snapshot_every, checkpoint, resume) -> Outputs:
+    return Outputs(None if out is None else Path(out), half, snapshot_every,
+                   None if checkpoint is None else Path(checkpoint), resume)
+
+
+def generate(prompt: str | None = None, *, guide: Guide | None = None, config=None, out=None, half: bool = False,
+             snapshot_every: int = SNAPSHOT_EVERY["generate"], checkpoint=None, resume: bool = False,
+             callback: Callback | None = None, **options) -> Brush:
+    """A brush from a text prompt (Text2VDM's Semantic Enhancement SDS by default).
+
+    prompt  : what to sculpt, with Compel weighting (``horn++``); or None to take it from ``config``.
+    guide   : a ``load_guide`` model to reuse; without one the model is loaded for this run.
+    config  : a TOML path (an OUT.toml of an earlier run), a dict of its sections or a RunConfig;
+              the options given win over it.
+    out     : OUT.exr to write (with OUT.toml, snapshots in OUT_snapshots/ every
+              ``snapshot_every`` iterations); None writes nothing.
+    checkpoint, resume: where checkpoints go (default OUT.checkpoint.npz) and whether to continue
+              from one.  callback: ``callback(iteration, loss, brush)`` after each iteration;
+              returning False stops the run like Ctrl-C (checkpoint saved, ``Interrupted``).
+    """
+    if guide is not None:
+        for keyword, field in (("model", "model"), ("device", "device"), ("precision", "precision")):
+            if keyword in options and options[keyword] != getattr(guide, field):
+                raise InputError(f"{keyword}={options[keyword]!r}: the guide was loaded with "
+                                 f"{keyword}={getattr(guide, field)!r}; load another guide to change it")
+        options = {"guidance": guide.guidance, **options, "model": guide.model, "device": guide.device,
+                   "precision": guide.precision}
+    run_config = resolve_config("generate", prompt, config, **options)
+    outputs = _outputs(out, half, snapshot_every, checkpoint, resume)
+    return generate_from_config(run_config, outputs, guide, callback)
+
+
+def generate_from_config(config: RunConfig, outputs: Outputs, guide: Guide | None = None,
+                         callback: Callback | None = None) -> Brush:
+    """``generate`` for a resolved config (the batch and the studio call this)."""
+    from .guidance import make_guidance
+
+    g, device = config.guidance, config.render.device
+    if guide is None:
+        guide = load_guide(g.model, device=device, precision=g.precision, guidance=g.name)
+    elif (guide.model, guide.device, guide.precision) != (g.model, device, g.precision):
+        raise InputError(f"the guide ({guide.model}, {guide.device}, {guide.precision}) does not match the config "
+                         f"({g.model}, {device}, {g.precision})")
+    loss = make_guidance(g.name, guide.components, g.prompt, g.cfg_scale, g.use_template, g.negative_prompt)
+    return run_job(config, loss, outputs, callback)
+
+
+def fit(target, *, config=None, out=None, half: bool = False, snapshot_every: int = SNAPSHOT_EVERY["fit"],
+        checkpoint=None, resume: bool = False, callback: Callback | None = None, **options) -> Brush:
+    """A brush that reproduces ``target`` by matching its normal maps and surface.
+
+    target : a path (a VDM .exr, or a .ply / .obj mesh in brush space: base on z = 0 inside the
+             unit disk, +Z its normal, brush radii); an (H, W, 3) VDM array; or a (vertices
+             (V, 3), faces (F, 3)) pair in brush space. An array target given with ``out`` is
+             written beside it (OUT.target.exr / .ply) so OUT.toml can reproduce the run.
+    The other arguments as for ``generate``. ``brush.info['distance']`` holds the symmetric
+    surface distance to the target over its displaced region (mean, max; brush radii).
+    """
+    from .fitting import target_from_arrays
+
+    in_memory = None
+    if target is None or isinstance(target, (str, Path)):
+        path = None if target is None else str(target)  # None: the config's own [fit] target
+    elif out is None:
+        in_memory, path = target_from_arrays(target), ""
+    else:  # written beside the brush, and read back from there, so OUT.toml reproduces the run
+        target_from_arrays(target)
+        path = str(_write_target(Path(out), target))
+    run_config = resolve_config("fit", path, config, **options)
+    if in_memory is None and not run_config.fit.target:
+        raise InputError("fit: expected a target (a path, a VDM array or a (vertices, faces) pair)")
+    outputs = _outputs(out, half, snapshot_every, checkpoint, resume)
+    return fit_from_config(run_config, outputs, callback, in_memory)
+
+
+def _write_target(out: Path, target) -> Path:
+    from .files import write_exr
+    from .meshes import write_ply
+
+    if isinstance(target, np.ndarray):
+        return write_exr(out.with_suffix(".target.exr"), target)
+    return write_ply(out.with_suffix(".target.ply"), *target)
+
+
+def fit_from_config(config: RunConfig, outputs: Outputs, callback: Callback | None = None,
+                    target: tuple | None = None) -> Brush:
+    """``fit`` for a resolved config; ``target`` (vertices, faces, displaced flags) given in memory,
+    else read from config.fit.target."""
+    from .fitting import FitLoss, displaced_pixels, load_target
+    from .grid import grid_faces, vdm_to_vertices
+    from .meshes import symmetric_surface_distance
+
+    check_device(config.render.device)
+    target_vertices, target_faces, displaced = target if target is not None else load_target(config.fit.target)
+    loss = FitLoss((target_vertices, target_faces), config.fit, config.render, config.grid.resolution ** 2)
+    brush = run_job(config, loss, outputs, callback)
+    brush.info["distance"] = symmetric_surface_distance(
+        (vdm_to_vertices(brush.vdm), grid_faces(config.grid.resolution)), (target_vertices, target_faces),
+        displaced_pixels(brush.vdm), displaced)
+    return brush
+
+
+def _with_options(function, command: str):
+    """Shows the run options in ``function``'s signature (help(), IDEs) with the command's defaults."""
+    signature = inspect.signature(function)
+    parameters = [p for p in signature.parameters.values() if p.kind != p.VAR_KEYWORD]
+    parameters += [inspect.Parameter(o.keyword, inspect.Parameter.KEYWORD_ONLY,
+                                     default=(not o.default) if o.invert else o.default)
+                   for o in run_options(command) if o.keyword not in signature.parameters]
+    function.__signature__ = signature.replace(parameters=parameters)
+    return function
+
+
+_with_options(generate, "generate")
+_with_options(fit, "fit")
+
+__all__ = ["Brush", "Guide", "check_device", "fit", "fit_from_config", "generate", "generate_from_config",
+           "load_guide"]

@@ -1,0 +1,154 @@
+"""``Brush``: a VDM with the settings that made it, and what can be done with it.
+
+    brush = vm.Brush.load("horn.exr")
+    sheet = brush.preview("horn.png")           # (H, W, 3) contact sheet, also written
+    vertices, faces = brush.stamp(on="sphere", at=[(0, 0, 1)], radius=0.5)
+    figures = brush.evaluate()                  # the ``eval`` figures as a dict
+"""
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import axes as axis_presets
+from .config import RunConfig
+from .errors import InputError
+from .files import atomic_path, check_output_path, read_exr, write_exr
+from .vdm import check_vdm
+
+
+@dataclass
+class Brush:
+    """A VDM brush.
+
+    vdm    : (R, R, 3) float32 displacements in brush radii, Blender's convention (R = brush X,
+             G = brush Y, B = the surface normal; row 0 the brush's +Y edge).
+    config : the resolved settings of the run that made it (what OUT.toml holds), or None.
+    path   : the EXR it was loaded from or saved to, or None.
+    info   : facts of the run: ``iteration``, for a fit its ``distance`` to the target, etc.
+    """
+
+    vdm: np.ndarray
+    config: RunConfig | None = None
+    path: Path | None = None
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.vdm = check_vdm(self.vdm, "Brush.vdm")
+
+    @property
+    def resolution(self) -> int:
+        return self.vdm.shape[0]
+
+    @property
+    def prompt(self) -> str | None:
+        """The text prompt that made it, if it was generated."""
+        guidance = self.config.guidance if self.config is not None else None
+        return guidance.prompt if guidance is not None else None
+
+    @classmethod
+    def load(cls, path, axes: str = "blender") -> "Brush":
+        """Reads a brush EXR (half or float32) whose channels follow preset ``axes`` (``blender``,
+        ``text2vdm`` for the authors' released EXRs, ``3dcoat``), and the TOML beside it, if any."""
+        path = Path(path)
+        axis_presets.check_preset(axes, "axes")
+        vdm = axis_presets.to_blender(read_exr(path), axes)
+        config_path = path.with_suffix(".toml")
+        config = RunConfig.load(config_path) if config_path.is_file() else None
+        return cls(vdm, config, path)
+
+    def save(self, path, half: bool = False) -> Path:
+        """Writes PATH.exr (float32, or half) and its settings as PATH.toml beside it, each atomically;
+        the EXR last, so it appears only when everything else worked. A stale PATH.toml of another
+        brush is removed when this one has no settings."""
+        path = check_output_path(path)
+        if path.suffix.lower() != ".exr":
+            raise InputError(f"{path}: expected a file name ending in .exr")
+        if self.config is not None:
+            with atomic_path(path.with_suffix(".toml")) as tmp:
+                tmp.write_text(self.config.to_toml())
+        else:
+            path.with_suffix(".toml").unlink(missing_ok=True)
+        write_exr(path, self.vdm, half=half)
+        self.path = path
+        return path
+
+    def mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        """The displaced grid: vertices (R*R, 3) float32 in brush radii (+Z the normal), faces (F, 3)."""
+        from .grid import grid_faces, vdm_to_vertices
+
+        return vdm_to_vertices(self.vdm), grid_faces(self.resolution)
+
+    def preview(self, path=None, views: int = 12, columns: int = 4, size: int = 256) -> np.ndarray:
+        """(H, W, 3) float contact sheet of ``views`` shaded renders around the brush; written as
+        PNG ``path`` when given."""
+        from .files import write_png
+        from .preview import contact_sheet, shaded_views
+
+        for name, value in (("views", views), ("columns", columns), ("size", size)):
+            if not (isinstance(value, int) and value >= 1):
+                raise InputError(f"{name} = {value!r}: expected a positive integer")
+        if path is not None and Path(check_output_path(path)).suffix.lower() != ".png":
+            raise InputError(f"{path}: expected a PNG file name ending in .png")
+        sheet = contact_sheet(shaded_views(*self.mesh(), views, size), columns)
+        if path is not None:
+            write_png(path, sheet)
+        return sheet
+
+    def stamp(self, on="plane", at=((0.0, 0.0, 0.0),), radius: float = 1.0, strength: float = 1.0,
+              angle: float = 0.0, view: str = "top") -> tuple[np.ndarray, np.ndarray]:
+        """Sculpts one Blender VDM dab per point of ``at`` onto a mesh; returns (vertices, faces).
+
+        on     : 'plane' (256x256 over [-1.5, 1.5]^2), 'sphere' (unit icosphere), a PLY/OBJ path,
+                 or a (vertices (V, 3), faces (F, 3)) pair, in mesh units.
+        at     : (D, 3) dab centres on the surface, mesh units, applied in order.
+        radius : brush radius in mesh units.  strength: Blender's slider (squared, as Blender does).
+        angle  : brush rotation in degrees, counter-clockwise on screen.  view: the Blender view
+                 the dabs are made in (vdm_mitsuba.stamp.VIEWS).
+        """
+        from .meshes import read_mesh
+        from .stamp import VIEWS, Dab, builtin_mesh, stamp
+
+        if view not in VIEWS:
+            raise InputError(f"view {view!r}: expected one of {', '.join(VIEWS)}")
+        if not radius > 0:
+            raise InputError(f"radius {radius!r}: expected a positive radius in mesh units")
+        if isinstance(on, str) and on in ("plane", "sphere"):
+            vertices, faces = builtin_mesh(on)
+        elif isinstance(on, (str, Path)):
+            vertices, faces = read_mesh(on)
+        else:
+            vertices, faces = (np.asarray(a) for a in on)
+        points = np.asarray(at, np.float64).reshape(-1, 3)
+        dabs = [Dab(tuple(point), radius, strength, np.deg2rad(angle)) for point in points]
+        moved, _ = stamp(vertices, faces, self.vdm, dabs, VIEWS[view])
+        return moved, faces
+
+    def export(self, out, resolution: int | None = None, half: bool = False, axes: str = "blender",
+               flip_x: bool = False, flip_y: bool = False, fade_width: float = 0.1, ply=None, obj=None) -> dict:
+        """Writes the brush as a sculpting tool reads it (see ``vdm-mitsuba export``): resampled
+        to ``resolution`` (128..2048, default as it is), faded to zero at the inscribed circle over
+        ``fade_width`` radii (0 for none), in preset ``axes``' channels; optionally the displaced
+        plane as ``ply`` / ``obj`` meshes. Returns what was written."""
+        from .export import export_vdm
+
+        return export_vdm(self.vdm, out, resolution, half, axes, flip_x, flip_y, fade_width, ply, obj,
+                          name=str(self.path or "brush"))
+
+    def evaluate(self, prompt: str | None = None, clip=None, views: int = 12, size: int = 224,
+                 device: str = "cpu") -> dict:
+        """The ``eval`` figures: self-intersection, flipped faces, ranges, border and, when ``clip``
+        is given (a CLIP hub id or folder, or a loaded vdm_mitsuba.clip.Clip) and there is a prompt
+        (``prompt``, else the brush's own), the geometry CLIP score of ``views`` shaded renders."""
+        from .evaluate import clip_text, evaluate_vdm
+
+        prompt = prompt if prompt is not None else self.prompt
+        if prompt is not None and not prompt.strip():
+            raise InputError(f"prompt {prompt!r}: expected a non-empty text")
+        if isinstance(clip, (str, Path)):
+            from .clip import load_clip
+
+            clip = load_clip(str(clip), device)
+        if clip is not None and prompt is not None:
+            clip.check_text(clip_text(prompt))
+        return evaluate_vdm(self.vdm, prompt, clip, views, size, note="no clip given")

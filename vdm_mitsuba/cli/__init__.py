@@ -1,0 +1,33 @@
+"""The ``vdm-mitsuba`` command line: one client of the Python API (vdm_mitsuba.api, .brush).
+
+Run settings come, lowest first, from the dataclass defaults, the command's own defaults, a
+``--config`` TOML file (the same fields as the OUT.toml a run writes) and the flags given.
+"""
+import argparse
+import sys
+
+from ..errors import exit_status
+from .brush import BRUSH_COMMANDS, add_brush_commands
+from .evaluate import EVAL_COMMANDS, add_eval_command
+from .run import RUN_COMMANDS, add_run_commands
+
+COMMANDS = {**RUN_COMMANDS, **BRUSH_COMMANDS, **EVAL_COMMANDS}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="vdm-mitsuba", description="Vector displacement map (VDM) sculpting brushes.")
+    commands = parser.add_subparsers(dest="command", required=True)
+    add_run_commands(commands)
+    add_brush_commands(commands)
+    add_eval_command(commands)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    return exit_status(f"vdm-mitsuba {args.command}", lambda: COMMANDS[args.command](args),
+                       "rerun the same command with --resume to continue", "no output was written")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""``generate`` and ``fit``: flags derived from the run options (vdm_mitsuba.config.run_options),
+passed to the Python API as keywords; the progress bar and the messages are the CLI's."""
+import argparse
+from pathlib import Path
+
+from ..api import SNAPSHOT_EVERY
+from ..config import run_options
+from .args import TYPES, integer
+
+
+def _add_run_options(parser, command: str):
+    """The run options of ``command`` as flags; unset flags stay absent so a config file can fill them."""
+    parser.add_argument("--out", required=True, type=Path, help="output VDM EXR; its config is written beside it (.toml)")
+    parser.add_argument("--config", type=Path, help="TOML file with run settings (flags given here win)")
+    for option in run_options(command):
+        if option.invert:
+            parser.add_argument(option.flag, dest=option.keyword, action="store_true", default=argparse.SUPPRESS,
+                                help=option.help)
+            continue
+        shown = option.default if option.default != "" else "none"
+        parser.add_argument(option.flag, dest=option.keyword, type=TYPES[option.type], choices=option.choices,
+                            default=argparse.SUPPRESS, help=f"{option.help} (default {shown})")
+    parser.add_argument("--half", action="store_true", help="write a half-float EXR (Blender's baker default)")
+    parser.add_argument("--snapshot-every", type=integer, default=SNAPSHOT_EVERY[command],
+                        help=f"write OUT_snapshots/ and a checkpoint every K iterations, 0 for never "
+                             f"(default {SNAPSHOT_EVERY[command]})")
+    parser.add_argument("--resume", action="store_true", help="continue from OUT.checkpoint.npz")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_run_commands(commands) -> None:
+    generate = commands.add_parser("generate", help="make a VDM brush from a text prompt (Text2VDM)",
+                                   description="Deform a planar grid under score distillation from Stable Diffusion.")
+    generate.add_argument("prompt", nargs="?", default=None,
+                          help='what to sculpt, e.g. "A horn++ of a deer" (Compel weighting: word+ = 1.1, (words)1.3)')
+    _add_run_options(generate, "generate")
+    fit = commands.add_parser("fit", help="turn a VDM or a sculpted mesh (PLY/OBJ, brush space) into a VDM brush",
+                              description="Recover a VDM brush from TARGET by matching its normal maps and surface.")
+    fit.add_argument("target", help="a VDM (.exr) or a mesh (.ply/.obj) with its base on z = 0, +Z up")
+    _add_run_options(fit, "fit")
+
+
+class ProgressBar:
+    """A tqdm bar (loss, rate, ETA) driven by the API's callback; started at the first iteration
+    it sees, so a resumed run's bar starts where the run stands."""
+
+    def __init__(self, enabled: bool):
+        self.enabled, self.bar = enabled, None
+
+    def __call__(self, iteration: int, loss: float, brush) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=brush.config.optim.iterations, initial=iteration - 1, unit="it", dynamic_ncols=True)
+        self.bar.set_postfix(loss=f"{loss:.4g}", refresh=False)
+        self.bar.update(1)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _api_arguments(args, command: str) -> dict:
+    keywords = {option.keyword for option in run_options(command)}
+    given = {key: value for key, value in vars(args).items() if key in keywords}
+    return {"config": args.config, "out": args.out, "half": args.half, "snapshot_every": args.snapshot_every,
+            "resume": args.resume, **given}
+
+
+def run_generate(args) -> int:
+    from ..api import generate
+
+    progress = ProgressBar(not args.quiet)
+    try:
+        generate(args.prompt, callback=progress, **_api_arguments(args, "generate"))
+    finally:
+        progress.close()
+    print(f"wrote {args.out} and {args.out.with_suffix('.toml')}")
+    return 0
+
+
+def run_fit(args) -> int:
+    from ..api import fit
+
+    progress = ProgressBar(not args.quiet)
+    try:
+        brush = fit(args.target, callback=progress, **_api_arguments(args, "fit"))
+    finally:
+        progress.close()
+    distance = brush.info["distance"]
+    print(f"wrote {args.out} and {args.out.with_suffix('.toml')}; distance to the target over its displaced region: "
+          f"mean {distance['mean']:.4g}, max {distance['max']:.4g} brush radii")
+    return 0
+
+
+RUN_COMMANDS = {"generate": run_generate, "fit": run_fit}
