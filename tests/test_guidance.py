@@ -1,8 +1,8 @@
 """Guidance: SDS / SE-SDS / CSD on tiny seeded diffusers components, checked against the
 formulas recomputed independently (separate UNet passes, hand-built embeddings)."""
-import os
 import dataclasses
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -14,9 +14,17 @@ import torch
 from diffusers import DDPMScheduler
 
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.guidance import (NEGATIVE_PROMPT, TEMPLATE, distillation_loss,
-                                  load_components, make_guidance, model_dtype, sample_timestep,
-                                  timestep_bounds, tiny_components)
+from vdm_mitsuba.guidance import (
+    NEGATIVE_PROMPT,
+    TEMPLATE,
+    distillation_loss,
+    load_components,
+    make_guidance,
+    model_dtype,
+    sample_timestep,
+    timestep_bounds,
+    tiny_components,
+)
 from vdm_mitsuba.guidance.prompts import encode_weighted
 from vdm_mitsuba.step import Step
 

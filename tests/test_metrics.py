@@ -4,8 +4,13 @@ import pytest
 
 from vdm_mitsuba.grid import grid_faces, rest_positions, vdm_to_vertices
 from vdm_mitsuba.initial import spike_vdm
-from vdm_mitsuba.metrics import (border_is_zero, displacement_range, flipped_faces, self_intersecting_faces,
-                                 self_intersection_ratio)
+from vdm_mitsuba.metrics import (
+    border_is_zero,
+    displacement_range,
+    flipped_faces,
+    self_intersecting_faces,
+    self_intersection_ratio,
+)
 
 
 def crossing(vertices, faces):

@@ -1,7 +1,7 @@
 """scripts/paper_suite.py: the paper's prompt list, a tiny-model batch, resume after an interruption, bad lists."""
-import os
 import importlib.util
 import json
+import os
 import signal
 import subprocess
 import sys

@@ -17,8 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from .brush import Brush
-from .config import DEFAULT_MODEL, GUIDANCE_NAMES, PRECISIONS, RunConfig, resolve_config, run_options
+from .config import RunConfig, resolve_config, run_options
 from .errors import InputError
+from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES, PRECISIONS
 from .jobs import Callback, Outputs, run_job
 
 SNAPSHOT_EVERY = {"fit": 0, "generate": 500}  # iterations between snapshots and checkpoints

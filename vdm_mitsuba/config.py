@@ -19,18 +19,10 @@ import tomli_w
 
 from .axes import PRESETS as AXES_PRESETS
 from .errors import InputError
+from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES, NEGATIVE_PROMPT, PRECISIONS
 from .vdm import MIN_RESOLUTION
 
 LAPLACIANS = ("cotangent", "combinatorial")
-GUIDANCE_NAMES = ("se-sds", "sds", "csd")
-# The UNet's and VAE's number format. auto: fp16 on CUDA (as the authors run), fp32 on the CPU;
-# bf16 about halves the CPU's guidance time (measured), at coarser noise predictions.
-PRECISIONS = ("auto", "fp32", "bf16", "fp16")
-DEFAULT_MODEL = "stabilityai/stable-diffusion-2-1-base"  # the model the authors use
-# Text2VDM's release wraps every prompt like this; the negative prompt is its unconditional.
-TEMPLATE = ("a DSLR normal map of a {prompt}, 3d model, best quality, high quality, "
-            "extremely detailed, good geometry")
-NEGATIVE_PROMPT = "worst quality, low quality, bad geometry"
 
 
 def option(default, flag: str, help: str, choices: tuple = None, invert: bool = False):

@@ -13,8 +13,7 @@ import numpy as np
 
 from .errors import InputError
 from .files import atomic_path, check_output_path
-from .metrics import (AXES, border_is_zero, clip_similarities, displacement_range, flipped_faces,
-                      self_intersecting_faces)
+from .metrics import AXES, border_is_zero, clip_similarities, displacement_range, flipped_faces, self_intersecting_faces
 
 VIEWS = 12  # the paper scores 12 views
 SIZE = 224  # pixels per view: CLIP ViT-B/32's input, so the processor does not rescale
@@ -65,7 +64,7 @@ def geometry_figures(vdm: np.ndarray) -> dict:
     return {"resolution": int(vdm.shape[0]), "faces": len(faces),
             "self_intersecting_faces": int(crossing.sum()), "self_intersection": float(crossing.mean()),
             "flipped_faces": int(flipped.sum()), "flipped": float(flipped.mean()),
-            "range": {axis: [float(lo), float(hi)] for axis, (lo, hi) in zip(AXES, displacement_range(vdm))},
+            "range": {axis: [float(lo), float(hi)] for axis, (lo, hi) in zip(AXES, displacement_range(vdm), strict=True)},
             "border_zero": border_is_zero(vdm)}
 
 

@@ -49,7 +49,7 @@ def run_eval(args) -> int:
         for prompt in filter(None, named):
             clip.check_text(clip_text(prompt))
     rows = []
-    for path, vdm, prompt in zip(args.brushes, vdms, named):
+    for path, vdm, prompt in zip(args.brushes, vdms, named, strict=True):
         rows.append({"brush": str(path), **evaluate_vdm(vdm, prompt, clip, args.views, args.size, "--no-clip")})
     markdown = markdown_table(rows)
     report = {"clip_model": clip.name if clip else None, "views": args.views, "size": args.size, "brushes": rows}

@@ -2,10 +2,12 @@
 
     components = load_components("stabilityai/stable-diffusion-2-1-base", "cuda", torch.float16)
     loss_term = make_guidance("se-sds", components, "a dragon horn++")
-    loss = loss_term(step)          # step: vdm_mitsuba.loop.Step
+    loss = loss_term(step)          # step: vdm_mitsuba.step.Step
 
-``tiny_components(seed)`` gives random SD-shaped components for tests and dry runs.
+``tiny_components(seed)`` gives random SD-shaped components for tests and dry runs. The names
+below are imported on first use, so the constants (``defaults``) cost no diffusers import.
 """
+import importlib
 import os
 
 # Library chatter (optional-backend notices, weight-loading bars) is noise on an artist's terminal.
@@ -13,13 +15,18 @@ for _name in ("TRANSFORMERS_VERBOSITY", "DIFFUSERS_VERBOSITY"):
     os.environ.setdefault(_name, "error")
 os.environ.setdefault("HF_HUB_DISABLE_PROGRESS_BARS", "1")
 
-from .models import DEFAULT_MODEL, DiffusionComponents, load_components, model_dtype
-from ..config import NEGATIVE_PROMPT, TEMPLATE
-from .sds import (CSD, MAX_CFG_SCALE, SDS, ScoreDistillation, distillation_loss,
-                  make_guidance, sample_timestep, timestep_bounds)
-from .tiny import tiny_components
+_PUBLIC = {
+    "DEFAULT_MODEL": "defaults", "GUIDANCE_NAMES": "defaults", "NEGATIVE_PROMPT": "defaults",
+    "PRECISIONS": "defaults", "TEMPLATE": "defaults",
+    "DiffusionComponents": "models", "load_components": "models", "model_dtype": "models",
+    "CSD": "sds", "MAX_CFG_SCALE": "sds", "SDS": "sds", "ScoreDistillation": "sds", "distillation_loss": "sds",
+    "make_guidance": "sds", "sample_timestep": "sds", "timestep_bounds": "sds",
+    "tiny_components": "tiny",
+}
+__all__ = sorted(_PUBLIC)
 
-__all__ = ["CSD", "DEFAULT_MODEL", "DiffusionComponents", "MAX_CFG_SCALE",
-           "NEGATIVE_PROMPT", "SDS", "ScoreDistillation", "TEMPLATE", "distillation_loss",
-           "load_components", "make_guidance", "model_dtype", "sample_timestep", "tiny_components",
-           "timestep_bounds"]
+
+def __getattr__(name):
+    if name in _PUBLIC:
+        return getattr(importlib.import_module(f".{_PUBLIC[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

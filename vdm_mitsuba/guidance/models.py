@@ -12,7 +12,7 @@ import torch
 from diffusers import AutoencoderKL, DDPMScheduler, UNet2DConditionModel
 from transformers import CLIPTextModel, CLIPTokenizer
 
-from ..config import DEFAULT_MODEL
+from .defaults import DEFAULT_MODEL
 from ..errors import InputError
 from ..hub import quiet_libraries, resolve_model
 

@@ -12,10 +12,10 @@ import re
 
 import torch
 from compel import Compel, ReturnedEmbeddingsType
-from compel.prompt_parser import Fragment, FlattenedPrompt, PromptParser
+from compel.prompt_parser import FlattenedPrompt, Fragment, PromptParser
 
-from ..config import TEMPLATE
 from ..errors import InputError
+from .defaults import TEMPLATE
 from .models import DiffusionComponents
 
 _OPERATORS = re.compile(r"\.(blend|and|add|swap|attend)\(|\b(with|use)Lora\(")

@@ -10,11 +10,12 @@ import math
 import torch
 import torch.nn.functional as F
 
-from ..config import GUIDANCE_NAMES, NEGATIVE_PROMPT
+from .defaults import GUIDANCE_NAMES, NEGATIVE_PROMPT
 from ..errors import InputError
 from ..step import Step
 from . import prompts
-from .models import DEFAULT_MODEL, DiffusionComponents
+from .defaults import DEFAULT_MODEL
+from .models import DiffusionComponents
 
 MAX_CFG_SCALE = 1000.0
 
