@@ -1,16 +1,35 @@
-"""``blender-brush``: a short script that makes a VDM sculpt brush from a brush EXR inside Blender.
+"""Brushes for Blender: ``blender-brush`` writes a script that makes one; ``blender-library``
+writes a brush asset library (a .blend and its catalogs) made by real Blender.
 
-The artist opens it in Blender's Text Editor and runs it (Run Script) with a mesh selected.
-It sets what SPEC section 3 lists: an image texture in Non-Color with extension EXTEND and
-clamping off, area-plane mapping, vector displacement, constant falloff, anchored stroke. In
+The script: the artist opens it in Blender's Text Editor and runs it (Run Script) with a mesh
+selected. It sets what SPEC section 3 lists: an image texture in Non-Color with extension EXTEND
+and clamping off, area-plane mapping, vector displacement, constant falloff, anchored stroke. In
 Blender 4.3 and later brushes are assets, so the new brush is marked as an asset of the open
-file and activated through the asset system. tests/test_blender.py runs this script in real
-Blender 5.0.1 and then sculpts with the brush it made.
-"""
-from pathlib import Path
+file and activated through the asset system.
 
+The library: one brush asset per EXR with the same settings (one definition, in
+blender_assets.py, which runs inside Blender), the image that ``export`` writes packed into the
+file, a thumbnail from our shaded render, a description and a catalog. An artist registers the
+folder in Preferences > File Paths > Asset Libraries and picks the brushes from the sculpt-mode
+brush shelf. tests/test_blender.py checks both in real Blender 5.0.1 by sculpting with them.
+"""
+import importlib.util
+import inspect
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import uuid
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from . import blender_assets
 from .errors import InputError
-from .files import atomic_path, read_exr
+from .files import atomic_path, check_output_path, read_exr
 
 TEMPLATE = '''\
 # Made by vdm-mitsuba blender-brush: creates the VDM sculpt brush {name!r} from
@@ -21,29 +40,17 @@ import bpy
 EXR = {exr!r}
 NAME = {name!r}
 
+
+{make_vdm_brush}
+
+
 obj = bpy.context.active_object
 if obj is None or obj.type != "MESH":
     raise RuntimeError("select a mesh object to sculpt on, then run this script again")
 if obj.mode != "SCULPT":
     bpy.ops.object.mode_set(mode="SCULPT")  # area-plane mapping can only be set in sculpt mode
 
-image = bpy.data.images.load(EXR, check_existing=True)
-image.colorspace_settings.name = "Non-Color"  # displacements in brush radii, not colours
-texture = bpy.data.textures.new(NAME, type="IMAGE")
-texture.image = image
-texture.extension = "EXTEND"
-texture.use_clamp = False  # keep negative displacements
-
-brush = bpy.data.brushes.new(NAME, mode="SCULPT")  # a Draw brush
-brush.texture = texture
-brush.texture_slot.map_mode = "AREA_PLANE"
-brush.use_color_as_displacement = True
-if hasattr(brush, "curve_distance_falloff_preset"):  # Blender 5.0
-    brush.curve_distance_falloff_preset = "CONSTANT"
-else:  # Blender 4.x
-    brush.curve_preset = "CONSTANT"
-brush.stroke_method = "ANCHORED"  # click and drag: the drag sets the size; drag down for upright
-brush.strength = 1.0  # Blender squares the slider: 1 applies the displacements as baked
+brush = make_vdm_brush(bpy, NAME, EXR)
 
 if hasattr(bpy.ops.brush, "asset_activate"):  # brushes are assets since Blender 4.3
     brush.asset_mark()
@@ -57,7 +64,8 @@ print("vdm-mitsuba: brush", repr(brush.name), "is active")
 def brush_script(exr, name: str | None = None) -> str:
     """The script's text for brush EXR ``exr`` (referenced by absolute path), named ``name`` or the file's stem."""
     exr = Path(exr).resolve()
-    return TEMPLATE.format(exr=str(exr), name=name or exr.stem)
+    return TEMPLATE.format(exr=str(exr), name=name or exr.stem,
+                           make_vdm_brush=inspect.getsource(blender_assets.make_vdm_brush).rstrip())
 
 
 def write_brush_script(exr, out, name: str | None = None) -> Path:
@@ -68,3 +76,150 @@ def write_brush_script(exr, out, name: str | None = None) -> Path:
     with atomic_path(out) as tmp:
         Path(tmp).write_text(brush_script(exr, name))
     return Path(out)
+
+
+# --- blender-library -------------------------------------------------------------------------
+
+CATALOGS_FILE = "blender_assets.cats.txt"  # Blender reads an asset library's catalogs from this file
+GEOMETRIC, SURFACE = "geometric structures", "surface details"  # the paper's two kinds of brush
+STRUCTURE_HEIGHT = 0.25  # brush radii: a brush whose displacement reaches this far is a structure
+PREVIEW_SIZE = 256  # pixels per side of the asset thumbnail (Blender shows previews up to 256)
+SETTINGS = ("area-plane mapping, vector displacement (Non-Color image, no clamping, Extend), "
+            "constant falloff, anchored stroke (click for the centre, drag for the size), strength 1")
+_CATALOG_NAMESPACE = uuid.UUID("6c1f0d7e-0b4e-4f5e-9a57-5d6d2b1c8e0a")  # same path, same catalog ID
+
+CATALOGS_HEADER = """\
+# This is an Asset Catalog Definition file for Blender.
+#
+# Empty lines and lines starting with `#` will be ignored.
+# The first non-ignored line should be the version indicator.
+# Other lines are of the format "UUID:catalog/path/for/assets:simple catalog name"
+
+VERSION 1
+
+"""
+
+
+class Library(NamedTuple):
+    """What ``write_library`` wrote: the .blend, the brush names added and replaced, all its brushes."""
+    path: Path
+    added: list
+    replaced: list
+    brushes: list
+
+
+def find_blender_python() -> str:
+    """The Python with Blender's ``bpy``: $VDM_BLENDER_PYTHON, else .venv-blender beside this
+    package's checkout or in the current folder, else this Python if it has bpy."""
+    named = os.environ.get("VDM_BLENDER_PYTHON")
+    if named:
+        if not Path(named).is_file():
+            raise InputError(f"VDM_BLENDER_PYTHON={named}: no such file (run: bash scripts/setup_blender.sh)")
+        return named
+    for root in (Path(__file__).resolve().parents[1], Path.cwd()):
+        python = root / ".venv-blender" / "bin" / "python"
+        if python.is_file():
+            return str(python)
+    if importlib.util.find_spec("bpy") is not None:
+        return sys.executable
+    raise InputError("no Python with Blender's bpy module: run bash scripts/setup_blender.sh "
+                     "(it makes .venv-blender) or set VDM_BLENDER_PYTHON")
+
+
+def brush_name(exr, prompt: str | None) -> str:
+    """A brush's name: its prompt (whitespace collapsed) when it has one, else the EXR's file stem."""
+    return " ".join(prompt.split()) if prompt else Path(exr).stem
+
+
+def default_catalog(vdm: np.ndarray) -> str:
+    """'geometric structures' when the (R, R, 3) brush displaces anything by STRUCTURE_HEIGHT brush
+    radii or more (horns, ears: the paper starts these from a raised shape), else 'surface details'
+    (cracks, scales: the paper starts these flat)."""
+    return GEOMETRIC if float(np.linalg.norm(vdm, axis=-1).max()) >= STRUCTURE_HEIGHT else SURFACE
+
+
+def check_catalog(path: str) -> str:
+    """A catalog path as Blender writes it: parts joined by '/', none empty, no ':' or line breaks."""
+    parts = [part.strip() for part in path.replace("\\", "/").split("/")]
+    if not all(parts) or re.search(r"[:\r\n]", path):
+        raise InputError(f"--catalog {path!r}: expected a catalog path like 'Text2VDM/horns' "
+                         "(parts separated by '/', none empty, no ':')")
+    return "/".join(parts)
+
+
+def read_catalogs(path: Path) -> dict:
+    """{catalog path: UUID} in Blender's catalog definition file ``path`` (empty if there is none)."""
+    if not path.is_file():
+        return {}
+    catalogs = {}
+    for line in path.read_text().splitlines():
+        fields = line.split(":")
+        if line.startswith("#") or line.startswith("VERSION") or len(fields) < 2:
+            continue
+        try:
+            catalogs[fields[1]] = str(uuid.UUID(fields[0]))
+        except ValueError:
+            raise InputError(f"{path}: expected Blender's asset catalog lines UUID:path:name, got {line!r}") from None
+    return catalogs
+
+
+def catalog_lines(catalogs: dict) -> str:
+    """Blender's catalog definition file for {catalog path: UUID}, or the lines to add to one."""
+    return "".join(f"{cid}:{path}:{path.replace('/', '-')}\n" for path, cid in catalogs.items())
+
+
+def write_library(brushes: list, out, catalog: str | None = None, resolution: int | None = None) -> Library:
+    """Writes brush EXRs ``brushes`` as brush assets into the .blend ``out`` (added to it if it exists),
+    with their catalogs in blender_assets.cats.txt beside it; both atomically.
+
+    Each brush is what ``export`` writes with its defaults (``resolution`` None keeps the EXR's
+    size, faded to zero at the inscribed circle), packed; named by ``brush_name``; in
+    ``catalog`` (a path like 'Text2VDM/horns') or ``default_catalog``. A brush already in the
+    file with the same name is replaced.
+    """
+    from .evaluate import brush_prompt, shaded_renders
+    from .export import export_brush
+
+    out = check_output_path(out)
+    if out.suffix != ".blend":
+        raise InputError(f"{out}: expected a library file name ending in .blend")
+    if not brushes:
+        raise InputError("expected at least one brush EXR")
+    catalog = check_catalog(catalog) if catalog is not None else None
+    prompts = [brush_prompt(exr) for exr in brushes]
+    names = [brush_name(exr, prompt) for exr, prompt in zip(brushes, prompts)]
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise InputError(f"two brushes would both be named {repeated[0]!r}: give them different prompts or file names")
+    catalogs_path = out.parent / CATALOGS_FILE
+    catalogs = read_catalogs(catalogs_path)
+    known = dict(catalogs)
+    with tempfile.TemporaryDirectory(prefix="vdm-library-") as work:
+        work = Path(work)
+        exported = [export_brush(exr, work / f"{k}.exr", resolution)["vdm"] for k, exr in enumerate(brushes)]
+        python = find_blender_python()
+        entries = []
+        for k, (exr, prompt, name) in enumerate(zip(brushes, prompts, names)):
+            vdm = read_exr(exported[k])
+            np.save(work / f"{k}_preview.npy", shaded_renders(vdm, 1, PREVIEW_SIZE)[0])
+            path = catalog or default_catalog(vdm)
+            entries.append({"name": name, "exr": str(exported[k]), "preview": str(work / f"{k}_preview.npy"),
+                            "catalog_id": catalogs.setdefault(path, str(uuid.uuid5(_CATALOG_NAMESPACE, path))),
+                            "description": (f"Text2VDM brush for {prompt!r}. " if prompt else "VDM brush. ")
+                            + f"Made by vdm-mitsuba from {Path(exr).name} ({vdm.shape[0]} px). Settings: {SETTINGS}."})
+        with atomic_path(out) as tmp:
+            spec = {"library": str(out) if out.is_file() else None, "save": str(tmp), "brushes": entries}
+            (work / "spec.json").write_text(json.dumps(spec))
+            done = subprocess.run([python, "-P", blender_assets.__file__, str(work / "spec.json")],
+                                  capture_output=True, text=True)
+            report = json.loads(done.stdout.strip().splitlines()[-1]) if done.returncode in (0, 2) else {}
+            if "error" in report:
+                raise InputError(f"{out}: {report['error']}")
+            if done.returncode != 0:
+                raise RuntimeError(f"Blender ({python}) failed writing {out}:\n{done.stderr[-2000:]}")
+            new = {path: cid for path, cid in catalogs.items() if path not in known}
+            if new:
+                with atomic_path(catalogs_path) as cats:
+                    text = catalogs_path.read_text() if catalogs_path.is_file() else CATALOGS_HEADER
+                    cats.write_text(text + ("" if text.endswith("\n") else "\n") + catalog_lines(new))
+    return Library(out, report["added"], report["replaced"], report["assets"])

@@ -1,4 +1,4 @@
-"""Command-line front ends of the brush tools: export, preview, stamp, blender-brush.
+"""Command-line front ends of the brush tools: export, preview, stamp, blender-brush, blender-library.
 
 cli.py adds these parsers with ``add_brush_commands`` and dispatches to ``BRUSH_COMMANDS``.
 Each run function checks its output paths before reading anything and writes nothing on error.
@@ -28,7 +28,7 @@ def _in_axes(parser):
 
 
 def add_brush_commands(commands):
-    """Adds the export, preview, stamp and blender-brush subparsers to ``commands``."""
+    """Adds the export, preview, stamp, blender-brush and blender-library subparsers to ``commands``."""
     export = commands.add_parser("export", help="write a brush EXR the way Blender (or 3D-Coat) reads it, and meshes",
                                  description="Resample, fade to zero at the inscribed circle, remap axes, write EXR "
                                              "and optionally the displaced plane as PLY/OBJ.")
@@ -78,6 +78,16 @@ def add_brush_commands(commands):
     script.add_argument("brush", type=Path, help="brush EXR (the script refers to it by absolute path)")
     script.add_argument("--out", required=True, type=Path, help="output .py script")
     script.add_argument("--name", help="brush name in Blender (default: the EXR's file name)")
+
+    library = commands.add_parser("blender-library", help="write the brushes as a Blender asset library (.blend)",
+                                  description="Real Blender (.venv-blender) makes one brush asset per EXR, its image "
+                                              "packed; register the .blend's folder in Preferences > File Paths > "
+                                              "Asset Libraries.")
+    library.add_argument("brushes", nargs="+", type=Path, metavar="BRUSH.exr", help="brush EXRs (BRUSH.toml's prompt names each)")
+    library.add_argument("--out", required=True, type=Path, help="library file DIR/NAME.blend; added to if it exists")
+    library.add_argument("--catalog", help="asset catalog for all the brushes, e.g. Text2VDM/horns "
+                         "(default: 'geometric structures' or 'surface details' by height)")
+    library.add_argument("--resolution", type=integer, help="pixels per side as for export (default: as input)")
 
 
 def _check_suffix(path: Path, suffixes: tuple, what: str) -> Path:
@@ -157,4 +167,16 @@ def run_blender_brush(args) -> int:
     return 0
 
 
-BRUSH_COMMANDS = {"export": run_export, "preview": run_preview, "stamp": run_stamp, "blender-brush": run_blender_brush}
+def run_blender_library(args) -> int:
+    from .blender import write_library
+
+    library = write_library(args.brushes, args.out, args.catalog, args.resolution)
+    replaced = f" (replaced {', '.join(map(repr, library.replaced))})" if library.replaced else ""
+    print(f"wrote {library.path}: added {len(library.added)} brush{'es' * (len(library.added) > 1)}{replaced}, "
+          f"{len(library.brushes)} in all; in Blender add {library.path.parent.resolve()} in Preferences > "
+          f"File Paths > Asset Libraries")
+    return 0
+
+
+BRUSH_COMMANDS = {"export": run_export, "preview": run_preview, "stamp": run_stamp, "blender-brush": run_blender_brush,
+                  "blender-library": run_blender_library}
