@@ -1,48 +1,58 @@
-"""Against real Blender 5.0.1: a VDM sculpt dab equals ``stamp``, and Blender reads what ``export`` wrote.
+"""Against real Blender 5.0.1: a VDM sculpt dab equals ``stamp``, Blender reads what ``export`` wrote,
+and a ``blender-library`` asset library works from Blender's asset system after its EXRs are gone.
 
 Blender comes from PyPI's bpy wheel in its own venv (bpy 5.0.1 pins numpy<2; this package needs
 numpy 2): ``bash scripts/setup_blender.sh`` makes .venv-blender. The test finds Blender's Python
 in $VDM_BLENDER_PYTHON, then .venv-blender, then this interpreter; without one it is skipped,
 unless VDM_REQUIRE_BLENDER=1 (CI), which makes it fail.
 """
+import contextlib
+import io
 import json
 import os
+import shutil
 import subprocess
-import sys
+import uuid
 from pathlib import Path
 
 import numpy as np
 import pytest
 import pyvista as pv
 
-from vdm_mitsuba.blender import write_brush_script
+from vdm_mitsuba.blender import CATALOGS_FILE, find_blender_python, read_catalogs, write_brush_script, write_library
+from vdm_mitsuba.errors import InputError
+from vdm_mitsuba.evaluate import shaded_renders
 from vdm_mitsuba.export import export_brush
-from vdm_mitsuba.files import read_exr
+from vdm_mitsuba.files import read_exr, write_exr
+from vdm_mitsuba.initial import spike_vdm
 from vdm_mitsuba.stamp import Dab, builtin_mesh, stamp
+from vdm_mitsuba.vdm import pixel_positions
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def blender_python() -> str:
-    candidates = [os.environ.get("VDM_BLENDER_PYTHON"), str(ROOT / ".venv-blender" / "bin" / "python"), sys.executable]
-    for python in filter(None, candidates):
-        if Path(python).exists() and subprocess.run([python, "-c", "import bpy"], capture_output=True).returncode == 0:
+    try:
+        python = find_blender_python()
+        if subprocess.run([python, "-c", "import bpy"], capture_output=True).returncode == 0:
             return python
-    message = "no Python with bpy (run: bash scripts/setup_blender.sh)"
+        message = f"{python} has no bpy (run: bash scripts/setup_blender.sh)"
+    except InputError as err:
+        message = str(err)
     if os.environ.get("VDM_REQUIRE_BLENDER") == "1":
         pytest.fail(message)
     pytest.skip(message)
 
 
-def run_blender(python, tmp, name, vertices, faces, dabs, images=()):
-    """Sculpts ``dabs`` on the mesh in Blender with the brush make_brush.py makes; returns its report."""
+def run_blender(python, tmp, name, vertices, faces, dabs, **inputs):
+    """Sculpts ``dabs`` on the mesh in Blender with the brush that ``inputs`` give (blender_dab.py's
+    ``script`` and ``images``, or ``library`` and ``brushes``); returns its report."""
     np.save(tmp / f"{name}_vertices.npy", vertices)
     np.save(tmp / f"{name}_faces.npy", faces)
     out = tmp / name
     out.mkdir()
-    spec = {"vertices": str(tmp / f"{name}_vertices.npy"), "faces": str(tmp / f"{name}_faces.npy"),
-            "script": str(tmp / "make_brush.py"), "images": [str(p) for p in images], "out": str(out),
-            "dabs": [{"location": d.location, "radius": d.radius, "strength": d.strength} for d in dabs]}
+    spec = {"vertices": str(tmp / f"{name}_vertices.npy"), "faces": str(tmp / f"{name}_faces.npy"), "out": str(out),
+            "dabs": [{"location": d.location, "radius": d.radius, "strength": d.strength} for d in dabs], **inputs}
     (out / "spec.json").write_text(json.dumps(spec))
     done = subprocess.run([python, str(ROOT / "tests" / "blender_dab.py"), str(out / "spec.json")],
                           capture_output=True, text=True, timeout=300)
@@ -66,9 +76,10 @@ def blender_run(tmp_path_factory):
     sphere = np.asarray(sphere.points, np.float32), sphere.faces.reshape(-1, 4)[:, 1:].astype(np.uint32)
     sphere_dabs = [Dab(tuple(np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])), 0.6, 1.0)]
     return {"tmp": tmp,
-            "plane": (plane, plane_dabs, run_blender(python, tmp, "plane", *plane, plane_dabs,
-                                                     [tmp / "brush.exr", tmp / "brush_half.exr"])),
-            "sphere": (sphere, sphere_dabs, run_blender(python, tmp, "sphere", *sphere, sphere_dabs))}
+            "plane": (plane, plane_dabs, run_blender(python, tmp, "plane", *plane, plane_dabs, script=str(tmp / "make_brush.py"),
+                                                     images=[str(tmp / "brush.exr"), str(tmp / "brush_half.exr")])),
+            "sphere": (sphere, sphere_dabs, run_blender(python, tmp, "sphere", *sphere, sphere_dabs,
+                                                       script=str(tmp / "make_brush.py"), images=[]))}
 
 
 def test_brush_script_makes_a_vdm_brush(blender_run):
@@ -115,3 +126,110 @@ def test_brush_script_is_python_naming_the_exr(tmp_path, capsys):
     assert main(["blender-brush", str(tmp_path / "missing.exr"), "--out", str(tmp_path / "other.py")]) == 2
     assert "missing.exr: no such file" in capsys.readouterr().err
     assert not (tmp_path / "other.py").exists()
+
+
+def ripples(resolution: int, height: float) -> np.ndarray:
+    """(R, R, 3) rings along the normal, ``height`` radii high, dying out by 0.8 radii: a surface detail.
+
+    They end well inside export's fade: rings that reach it (0.02 cos(6 r)) differed from stamp by
+    1e-3 radii near the rim in Blender 5.0.1, an open question about stamp, not the library."""
+    r = np.linalg.norm(pixel_positions(resolution), axis=-1)
+    vdm = np.zeros((resolution, resolution, 3), np.float32)
+    vdm[..., 2] = height * np.cos(10 * r) * np.exp(-(r / 0.5) ** 4)
+    return vdm
+
+
+@pytest.fixture(scope="module")
+def library_run(tmp_path_factory):
+    """A library written in two goes: a horn (prompt in its TOML) and ripples with the default
+    catalogs, then through the CLI the leaning bump and a lower horn of the same prompt (replacing
+    the first) in one --catalog at 256 px. The source EXRs are deleted; then a fresh Blender
+    registers the folder as an asset library, activates each brush from it and sculpts a dab."""
+    from vdm_mitsuba.cli import main
+
+    python = blender_python()
+    tmp = tmp_path_factory.mktemp("library")
+    source, library, expected = tmp / "source", tmp / "library", tmp / "expected"
+    for folder in (source, library, expected):
+        folder.mkdir()
+    horn, prompt = source / "horn.exr", "a horn  of a deer"  # the name collapses the double space
+    write_exr(horn, spike_vdm(128))
+    horn.with_suffix(".toml").write_text(f'[guidance]\nprompt = "{prompt}"\n')
+    write_exr(source / "ripples.exr", ripples(128, 0.04))
+    shutil.copy(ROOT / "scenes" / "leaning_bump.exr", source / "bump.exr")
+    first = write_library([horn, source / "ripples.exr"], library / "brushes.blend")
+    catalogs_first = read_catalogs(library / CATALOGS_FILE)
+
+    write_exr(horn, spike_vdm(128, height=0.5))
+    with contextlib.redirect_stdout(io.StringIO()) as printed:
+        status = main(["blender-library", str(source / "bump.exr"), str(horn), "--out", str(library / "brushes.blend"),
+                       "--catalog", "Text2VDM/bumps", "--resolution", "256"])
+    names = {"ripples": "ripples", "horn": "a horn of a deer", "bump": "bump"}
+    export_brush(source / "ripples.exr", expected / "ripples.exr")
+    for stem in ("horn", "bump"):
+        export_brush(source / f"{stem}.exr", expected / f"{stem}.exr", resolution=256)
+    shutil.rmtree(source)  # the library must not need them
+
+    plane = builtin_mesh("plane")
+    dabs = [Dab((0.1, -0.2, 0.0), 0.7, 1.0)]
+    report = run_blender(python, tmp, "sculpt", *plane, dabs, library=str(library / "brushes.blend"),
+                         brushes=list(names.values()))
+    return {"first": first, "catalogs_first": catalogs_first, "status": status, "printed": printed.getvalue(), "names": names,
+            "expected": expected, "library": library, "plane": plane, "dabs": dabs, "report": report}
+
+
+def test_library_lists_brushes_and_keeps_earlier_ones(library_run):
+    run = library_run
+    assert run["first"].added == ["a horn of a deer", "ripples"] and run["first"].replaced == []
+    assert run["status"] == 0 and "replaced 'a horn of a deer'" in run["printed"] and "3 in all" in run["printed"]
+    assert run["report"]["listed"] == sorted(run["names"].values())
+    # nothing beside the library but its catalogs: no .blend1 backup, no temporary file
+    assert sorted(p.name for p in run["library"].iterdir()) == [CATALOGS_FILE, "brushes.blend"]
+
+
+def test_library_catalogs(library_run):
+    run = library_run
+    text = (run["library"] / CATALOGS_FILE).read_text()
+    assert [line for line in text.splitlines() if line and not line.startswith("#")][0] == "VERSION 1"
+    catalogs = read_catalogs(run["library"] / CATALOGS_FILE)
+    assert set(run["catalogs_first"]) == {"geometric structures", "surface details"}
+    assert sorted(catalogs) == ["Text2VDM/bumps", "geometric structures", "surface details"]
+    assert {path: catalogs[path] for path in run["catalogs_first"]} == run["catalogs_first"]  # IDs kept
+    for line in text.splitlines()[-3:]:
+        cid, path, simple = line.split(":")
+        assert str(uuid.UUID(cid)) == cid and simple == path.replace("/", "-")
+    brushes = run["report"]["brushes"]
+    assert brushes["ripples"]["catalog_id"] == catalogs["surface details"]
+    assert brushes["a horn of a deer"]["catalog_id"] == brushes["bump"]["catalog_id"] == catalogs["Text2VDM/bumps"]
+
+
+@pytest.mark.parametrize("stem", ["ripples", "horn", "bump"])
+def test_library_brush_from_the_asset_system(library_run, stem):
+    """Each brush, activated from the registered library after its EXR was deleted: the settings
+    of blender-brush, the packed image equal to what export writes, our thumbnail, and a dab equal
+    to stamp's."""
+    run = library_run
+    name = run["names"][stem]
+    brush = run["report"]["brushes"][name]
+    assert brush["active"] == brush["name"] == name and brush["is_asset"]
+    assert brush["library"].endswith("brushes.blend") and brush["packed"]
+    assert brush["map_mode"] == "AREA_PLANE" and brush["use_color_as_displacement"]
+    assert brush["falloff"] == "CONSTANT" and brush["stroke_method"] == "ANCHORED" and brush["strength"] == 1
+    assert brush["extension"] == "EXTEND" and not brush["use_clamp"] and brush["colorspace"] == "Non-Color"
+    assert "anchored stroke" in brush["description"] and (stem != "horn" or "'a horn  of a deer'" in brush["description"])
+
+    expected = read_exr(run["expected"] / f"{stem}.exr")
+    np.testing.assert_array_equal(np.load(brush["image"]["pixels"]), expected)
+    thumbnail = np.load(brush["preview"])
+    assert thumbnail.shape == (256, 256, 3)
+    assert np.abs(thumbnail - shaded_renders(expected, 1, 256)[0]).max() <= 1 / 255 + 1e-6  # stored as 8 bits
+
+    (vertices, faces), dabs = run["plane"], run["dabs"]
+    sculpted = np.load(brush["vertices"])
+    ours, _ = stamp(vertices, faces, expected, dabs, (run["report"]["view_right"], run["report"]["view_up"]))
+    moved = np.abs(sculpted - vertices).max(axis=1) > 0
+    difference = float(np.abs(sculpted - ours).max()) / dabs[0].radius
+    print(f"library brush {name!r} from Blender's asset system vs stamp: {moved.sum()} vertices moved, "
+          f"max difference {difference:.2e} brush radii")
+    assert moved.sum() > 500
+    assert difference < 1e-5
