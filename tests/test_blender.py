@@ -233,3 +233,54 @@ def test_library_brush_from_the_asset_system(library_run, stem):
           f"max difference {difference:.2e} brush radii")
     assert moved.sum() > 500
     assert difference < 1e-5
+
+
+def _write_raw_exr(path, channels: dict):
+    import OpenEXR
+
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with OpenEXR.File(header, channels) as exr:
+        exr.write(str(path))
+
+
+def test_library_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, monkeypatch):
+    """Needs no Blender: every input is checked before Blender starts."""
+    from vdm_mitsuba.cli import main
+
+    good = tmp_path / "good.exr"
+    write_exr(good, spike_vdm(128))
+    _write_raw_exr(tmp_path / "grey.exr", {"Y": np.zeros((128, 128), np.float32)})
+    nan = spike_vdm(128)
+    nan[5, 7, 2] = np.nan
+    _write_raw_exr(tmp_path / "nan.exr", {"RGB": nan})
+    out = tmp_path / "lib"
+    out.mkdir()
+    cases = [([str(tmp_path / "grey.exr")], out / "a.blend", [], "grey.exr: expected R, G and B channels"),
+             ([str(tmp_path / "nan.exr")], out / "a.blend", [], "nan.exr: expected finite displacements"),
+             ([str(tmp_path / "missing.exr")], out / "a.blend", [], "missing.exr: no such file"),
+             ([str(good)], tmp_path / "nowhere" / "a.blend", [], "output folder"),
+             ([str(good)], out / "a.txt", [], "a.txt: expected a library file name ending in .blend"),
+             ([str(good)], out / "a.blend", ["--catalog", "horns:big"], "--catalog 'horns:big': expected"),
+             ([str(good), str(good)], out / "a.blend", [], "two brushes would both be named 'good'")]
+    for brushes, target, flags, message in cases:
+        capsys.readouterr()
+        assert main(["blender-library", *brushes, "--out", str(target), *flags]) == 2, message
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, err
+    monkeypatch.setenv("VDM_BLENDER_PYTHON", str(tmp_path / "no-blender" / "python"))
+    assert main(["blender-library", str(good), "--out", str(out / "a.blend")]) == 2
+    assert "run: bash scripts/setup_blender.sh" in capsys.readouterr().err
+    assert list(out.iterdir()) == []
+
+
+def test_library_refuses_a_file_that_is_not_a_blend(tmp_path, capsys):
+    from vdm_mitsuba.cli import main
+
+    blender_python()  # the command finds the same Blender
+    write_exr(tmp_path / "good.exr", spike_vdm(128))
+    (tmp_path / "old.blend").write_text("not a blend file")
+    assert main(["blender-library", str(tmp_path / "good.exr"), "--out", str(tmp_path / "old.blend")]) == 2
+    err = capsys.readouterr().err
+    assert "old.blend: Blender could not open it" in err and err.count("\n") == 1, err
+    assert (tmp_path / "old.blend").read_text() == "not a blend file"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["good.exr", "old.blend"]
