@@ -103,9 +103,9 @@ VERSION 1
 class Library(NamedTuple):
     """What ``write_library`` wrote: the .blend, the brush names added and replaced, all its brushes."""
     path: Path
-    added: list
-    replaced: list
-    brushes: list
+    added: list[str]
+    replaced: list[str]
+    brushes: list[str]
 
 
 def find_blender_python() -> str:
@@ -212,10 +212,11 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
             (work / "spec.json").write_text(json.dumps(spec))
             done = subprocess.run([python, "-P", blender_assets.__file__, str(work / "spec.json")],
                                   capture_output=True, text=True)
-            report = json.loads(done.stdout.strip().splitlines()[-1]) if done.returncode in (0, 2) else {}
+            printed = done.stdout.strip().splitlines()  # blender_assets.py's report is its last line
+            report = json.loads(printed[-1]) if done.returncode in (0, 2) and printed else {}
             if "error" in report:
                 raise InputError(f"{out}: {report['error']}")
-            if done.returncode != 0:
+            if done.returncode != 0 or not report:
                 raise RuntimeError(f"Blender ({python}) failed writing {out}:\n{done.stderr[-2000:]}")
             new = {path: cid for path, cid in catalogs.items() if path not in known}
             if new:
