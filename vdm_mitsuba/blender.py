@@ -187,7 +187,7 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
         raise InputError("expected at least one brush EXR")
     catalog = check_catalog(catalog) if catalog is not None else None
     prompts = [brush_prompt(exr) for exr in brushes]
-    names = [brush_name(exr, prompt) for exr, prompt in zip(brushes, prompts)]
+    names = [brush_name(exr, prompt) for exr, prompt in zip(brushes, prompts, strict=True)]
     repeated = sorted({name for name in names if names.count(name) > 1})
     if repeated:
         raise InputError(f"two brushes would both be named {repeated[0]!r}: give them different prompts or file names")
@@ -199,7 +199,7 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
         exported = [export_brush(exr, work / f"{k}.exr", resolution)["vdm"] for k, exr in enumerate(brushes)]
         python = find_blender_python()
         entries = []
-        for k, (exr, prompt, name) in enumerate(zip(brushes, prompts, names)):
+        for k, (exr, prompt, name) in enumerate(zip(brushes, prompts, names, strict=True)):
             vdm = read_exr(exported[k])
             np.save(work / f"{k}_preview.npy", shaded_renders(vdm, 1, PREVIEW_SIZE)[0])
             path = catalog or default_catalog(vdm)
