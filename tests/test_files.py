@@ -109,6 +109,25 @@ def test_png_shape_map_follows_paper_convention(tmp_path, bits):
     assert vdm[0].max() == 0
 
 
+def test_authors_shape_map_starts_where_their_code_starts(tmp_path):
+    """Their code reads the PNG with OpenCV (B, G, R), adds 0.8 x value / 255 to their vertex
+    (x, y, z), y their normal; Blender's frame is X = -x, Y = z, normal = y (SPEC section 2)."""
+    pixels = np.zeros((32, 32, 3), np.uint8)
+    pixels[10:20, 12:18] = (0, 230, 200)  # R, G, B as the file holds them: like their horn.png
+    pixels[5, 6] = (51, 102, 153)
+    Image.fromarray(pixels).save(tmp_path / "horn.png")
+    theirs = 0.8 * pixels[..., ::-1].astype(np.float32) / 255  # their (x, y, z) per pixel
+    expected = np.stack([-theirs[..., 0], theirs[..., 2], theirs[..., 1]], axis=-1)
+    expected[[0, -1]] = expected[:, [0, -1]] = 0  # the border stays pinned
+    vdm = load_initial_vdm(tmp_path / "horn.png", 32, axes="text2vdm")
+    np.testing.assert_allclose(vdm, expected, atol=1e-6)
+    assert vdm[15, 15, 2] == pytest.approx(0.8 * 230 / 255) and vdm[15, 15, 0] == pytest.approx(-0.8 * 200 / 255)
+    plain = load_initial_vdm(tmp_path / "horn.png", 32)  # Blender's channels at full strength
+    assert plain[15, 15, 2] == pytest.approx(200 / 255) and plain[15, 15, 1] == pytest.approx(230 / 255)
+    with pytest.raises(InputError, match="--init-axes"):
+        load_initial_vdm(tmp_path / "horn.png", 32, axes="zbrush")
+
+
 def test_grey_png_is_not_a_shape_map(tmp_path):
     Image.fromarray(np.zeros((16, 16), np.uint8)).save(tmp_path / "grey.png")
     with pytest.raises(InputError, match="RGB shape map"):
