@@ -23,6 +23,7 @@ import time
 import numpy as np
 import torch
 
+# Times the stages inside one iteration (render, solve, guidance), which the public API does not expose.
 from vdm_mitsuba.config import OptimConfig, RenderConfig
 from vdm_mitsuba.grid import border_mask, grid_faces, rest_positions, vdm_to_vertices
 from vdm_mitsuba.initial import spike_vdm

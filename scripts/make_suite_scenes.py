@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+# Builds the suite's initial shapes and masks from the VDM convention's own helpers.
 from vdm_mitsuba.files import write_exr, write_png
 from vdm_mitsuba.vdm import pixel_positions, zero_border
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import diffusers
 
+# Writes the tiny model's parts, which only the guidance package knows how to build.
 from vdm_mitsuba.guidance.tiny import MAX_TOKENS, tiny_components, tiny_vocab
 
 
