@@ -44,7 +44,7 @@ class GridConfig:
     init: str = option("zero", "--init", "initial shape: zero, spike, or an EXR VDM / PNG shape map")
     init_axes: str = option("blender", "--init-axes", "channels of an --init file: blender (R = X, G = Y, "
                             "B = normal) or text2vdm (the authors' shape maps and EXRs)", AXES_PRESETS[:2])
-    mask: str = option("", "--mask", "grey PNG region mask, white = free to move (square); none by default")
+    mask: str = option("", "--mask", "grey PNG region mask, white = free to move (square)")
     mask_ratio: float = option(1.0, "--mask-ratio", "fraction of the iterations during which the mask holds "
                                "(0.5 for surface details, 1 for geometric structures)")
 

@@ -18,8 +18,9 @@ def _add_run_options(parser, command: str):
                                 help=option.help)
             continue
         shown = option.default if option.default != "" else "none"
+        metavar = None if option.choices else option.flag[2:].upper().replace("-", "_")
         parser.add_argument(option.flag, dest=option.keyword, type=TYPES[option.type], choices=option.choices,
-                            default=argparse.SUPPRESS, help=f"{option.help} (default {shown})")
+                            metavar=metavar, default=argparse.SUPPRESS, help=f"{option.help} (default {shown})")
     parser.add_argument("--half", action="store_true", help="write a half-float EXR (Blender's baker default)")
     parser.add_argument("--snapshot-every", type=integer, default=SNAPSHOT_EVERY[command],
                         help=f"write OUT_snapshots/ and a checkpoint every K iterations, 0 for never "
