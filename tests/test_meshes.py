@@ -1,8 +1,9 @@
 """Mesh files, surface samples and point-to-surface distances."""
 import numpy as np
+import pytest
 
-from vdm_mitsuba.grid import grid_faces, rest_positions
-from vdm_mitsuba.meshes import read_mesh, surface_distances, surface_points, write_ply
+from vdm_mitsuba.grid import grid_faces, grid_uvs, rest_positions
+from vdm_mitsuba.meshes import read_mesh, read_mesh_uvs, surface_distances, surface_points, write_mesh, write_ply
 
 
 def test_ply_round_trip(tmp_path):
@@ -28,3 +29,32 @@ def test_distance_to_a_plane():
     v, f = rest_positions(4), grid_faces(4)
     points = np.array([[0.1, 0.2, 0.3], [0.0, 0.0, -0.5]])
     assert np.allclose(surface_distances(points, v, f), [0.3, 0.5])
+
+
+@pytest.mark.parametrize("names", [("s", "t"), ("u", "v"), ("texture_u", "texture_v")])
+def test_ply_uvs_are_read_under_each_common_name(tmp_path, names):
+    header = ["ply", "format ascii 1.0", "element vertex 3", *(f"property float {n}" for n in ("x", "y", "z", *names)),
+              "element face 1", "property list uchar int vertex_indices", "end_header"]
+    (tmp_path / "t.ply").write_text("\n".join(header + ["0 0 0 0.1 0.2", "1 0 0 0.9 0.2", "0 1 0 0.1 0.8", "3 0 1 2"]) + "\n")
+    vertices, faces, uvs = read_mesh_uvs(tmp_path / "t.ply")
+    assert np.allclose(uvs, [[0.1, 0.2], [0.9, 0.2], [0.1, 0.8]]) and np.array_equal(faces, [[0, 1, 2]])
+
+
+def test_obj_uvs_follow_the_face_corners(tmp_path):
+    """A vertex whose corners carry different ``vt`` comes back once per UV, at the same position."""
+    (tmp_path / "t.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0.5\nvt 0 0\nvt 1 0\nvt 0 1\nvt 1 1\nvt 0.6 0.4\n"
+                                    "f 1/1 2/2 3/3\nf 2/5 4/4 3/3\n")
+    vertices, faces, uvs = read_mesh_uvs(tmp_path / "t.obj")
+    corners, corner_uvs = vertices[faces], uvs[faces]
+    assert np.allclose(corners[1], [[1, 0, 0], [1, 1, 0.5], [0, 1, 0]])
+    assert np.allclose(corner_uvs, [[[0, 0], [1, 0], [0, 1]], [[0.6, 0.4], [1, 1], [0, 1]]])
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".ply"])
+def test_uvs_round_trip_and_plain_files_have_none(tmp_path, suffix):
+    v, f, uv = rest_positions(5), grid_faces(5), grid_uvs(5)
+    write_mesh(tmp_path / f"with{suffix}", v, f, uv)
+    write_mesh(tmp_path / f"plain{suffix}", v, f)
+    back_v, back_f, back_uv = read_mesh_uvs(tmp_path / f"with{suffix}")
+    assert np.allclose(back_v[back_f], v[f]) and np.allclose(back_uv[back_f], uv[f])
+    assert read_mesh_uvs(tmp_path / f"plain{suffix}")[2] is None

@@ -9,7 +9,7 @@ import tomllib
 from pathlib import Path
 
 from .brush_cli import BRUSH_COMMANDS, add_brush_commands, integer
-from .config import GUIDANCE_NAMES, PRECISIONS
+from .config import FIT_METHODS, GUIDANCE_NAMES, PRECISIONS
 from .errors import InputError, exit_status
 from .evaluate import EVAL_COMMANDS, add_eval_command
 
@@ -20,7 +20,7 @@ RUN_FIELDS = {
     "render_resolution": ("render", "resolution"), "views": ("render", "views"), "device": ("render", "device"),
     "iterations": ("optim", "iterations"), "lr": ("optim", "lr"), "lam": ("optim", "lam"),
     "laplacian": ("optim", "laplacian"), "laplacian_reg": ("optim", "laplacian_reg"), "seed": ("optim", "seed"),
-    "target": ("fit", "target"), "match": ("fit", "match"),
+    "target": ("fit", "target"), "method": ("fit", "method"), "match": ("fit", "match"),
     "prompt": ("guidance", "prompt"), "guidance": ("guidance", "name"), "model": ("guidance", "model"),
     "cfg_scale": ("guidance", "cfg_scale"), "use_template": ("guidance", "use_template"),
     "negative_prompt": ("guidance", "negative_prompt"), "precision": ("guidance", "precision"),
@@ -94,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
                               description="Recover a VDM brush from TARGET by matching its normal maps and surface.")
     fit.add_argument("target", help="a VDM (.exr) or a mesh (.ply/.obj) with its base on z = 0, +Z up")
     _add_run_options(fit, "fit")
+    fit.add_argument("--method", choices=FIT_METHODS, default=argparse.SUPPRESS,
+                     help="bake (exact, from the mesh's UVs), optimise, or auto (default): bake when the UVs allow it")
     fit.add_argument("--match", choices=["normals", "surface", "both"], default=argparse.SUPPRESS,
                      help="match the target's normal maps, its surface, or both (default)")
     add_brush_commands(commands)
@@ -133,9 +135,10 @@ def run_fit(args) -> int:
     from .jobs import fit_brush
 
     outputs = _outputs(args)
-    distance = fit_brush(resolve_config(args), outputs)
-    print(f"wrote {outputs.vdm} and {outputs.config}; distance to the target over its displaced region: "
-          f"mean {distance['mean']:.4g}, max {distance['max']:.4g} brush radii")
+    result = fit_brush(resolve_config(args), outputs)
+    print(f"{result['note']}; wrote {outputs.vdm} and {outputs.config}; distance to the target over its displaced "
+          f"region: mean {result['mean']:.4g}, max {result['max']:.4g} brush radii; "
+          f"self-intersecting faces {100 * result['self_intersection']:.2f} %")
     return 0
 
 

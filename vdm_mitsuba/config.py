@@ -91,15 +91,25 @@ class OptimConfig:
         _require(self.laplacian_reg >= 0, "laplacian_reg", self.laplacian_reg, "a non-negative weight")
 
 
+FIT_METHODS = ("auto", "bake", "optimise")
+
+
 @dataclass(frozen=True)
 class FitConfig:
-    """What ``fit`` matches: the target's normal maps, its surface (nearest points), or both."""
+    """How ``fit`` recovers the target: an exact bake of a mesh's UVs, or an optimisation that
+    matches the target's normal maps, its surface (nearest points), or both.
+
+    method: 'bake', 'optimise', or 'auto' (bake when the UVs allow it); a finished run's config
+    records the one it used.
+    """
 
     target: str = ""
     match: str = "both"  # 'normals', 'surface' or 'both'
     surface_weight: float = 1.0
+    method: str = "auto"
 
     def __post_init__(self):
+        _require(self.method in FIT_METHODS, "method", self.method, " or ".join(FIT_METHODS))
         _require(self.match in ("normals", "surface", "both"), "match", self.match, "normals, surface or both")
         _require(self.surface_weight >= 0, "surface_weight", self.surface_weight, "a non-negative weight")
 

@@ -1,23 +1,27 @@
 """``fit``: recover a VDM brush from a target, a VDM EXR or a mesh in brush space.
 
-The grid's normal maps are matched to the target's, rendered from the same random cameras
+A mesh whose UVs cover [0, 1]^2 without folding is baked exactly (vdm_mitsuba.bake). Otherwise
+the grid's normal maps are matched to the target's, rendered from the same random cameras
 (and sampler seed) each iteration. A target also offers its surface itself: a symmetric
 nearest-point (Chamfer) term pulls grid vertices onto it and it onto the grid, which recovers
 large overhangs that normals alone reach only slowly (SPEC section 4).
 """
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-from .config import FitConfig, RenderConfig
+from .bake import UVError, bake
+from .config import FitConfig, RenderConfig, RunConfig
 from .errors import InputError
 from .files import read_exr
 from .grid import grid_faces, vdm_to_vertices
 from .loop import Step
-from .meshes import MESH_SUFFIXES, read_mesh, surface_points
+from .meshes import MESH_SUFFIXES, read_mesh, read_mesh_uvs, surface_points
 from .render import NormalRenderer
+from .vdm import zero_border
 
 DISPLACED = 1e-3  # radii: a vertex this far from its rest position counts as displaced
 
@@ -35,12 +39,48 @@ def load_target(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return vdm_to_vertices(vdm), grid_faces(vdm.shape[0]), displaced_pixels(vdm)
     if path.suffix.lower() in MESH_SUFFIXES:
         vertices, faces = read_mesh(path)
-        extent = np.abs(vertices[:, :2]).max()
-        if extent > 2.0:
-            raise InputError(f"{path}: expected a mesh in brush space (base on z = 0 inside the unit disk), "
-                             f"but it reaches {extent:.3g} radii from the centre; scale it first")
+        check_brush_space(path, vertices)
         return vertices, faces, np.abs(vertices[:, 2]) > DISPLACED
     raise InputError(f"{path}: expected a VDM (.exr) or a mesh ({', '.join(MESH_SUFFIXES)})")
+
+
+def check_brush_space(path: Path, vertices: np.ndarray) -> None:
+    extent = np.abs(vertices[:, :2]).max()
+    if extent > 2.0:
+        raise InputError(f"{path}: expected a mesh in brush space (base on z = 0 inside the unit disk), "
+                         f"but it reaches {extent:.3g} radii from the centre; scale it first")
+
+
+def bake_target(path, resolution: int) -> np.ndarray:
+    """(R, R, 3) exact VDM of a mesh target from its UVs, border zeroed as Blender needs;
+    raises UVError with the reason when the target does not allow it."""
+    path = Path(path)
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        raise UVError("the target is a VDM image, not a mesh with UVs")
+    vertices, faces, uvs = read_mesh_uvs(path)
+    check_brush_space(path, vertices)
+    if uvs is None:
+        raise UVError("the mesh has no UVs")
+    return zero_border(bake(vertices, faces, uvs, resolution))
+
+
+def choose_method(config: RunConfig) -> tuple[RunConfig, np.ndarray | None, str]:
+    """The route of a fit: its config with fit.method resolved to 'bake' or 'optimise', the
+    baked VDM (None for the optimisation), and a line saying which route and why."""
+    method, note = config.fit.method, "optimised (--method optimise)"
+    if method != "optimise":
+        try:
+            vdm = bake_target(config.fit.target, config.grid.resolution)
+            return _with_method(config, "bake"), vdm, "baked from the mesh's UVs (exact)"
+        except UVError as err:
+            if method == "bake":
+                raise UVError(f"--method bake: {config.fit.target}: {err}") from None
+            note = f"optimised: no exact UV bake, {err}"
+    return _with_method(config, "optimise"), None, note
+
+
+def _with_method(config: RunConfig, method: str) -> RunConfig:
+    return dataclasses.replace(config, fit=dataclasses.replace(config.fit, method=method))
 
 
 class NormalMatch:

@@ -135,24 +135,42 @@ def run_and_write(config: RunConfig, loss_term, outputs: Outputs) -> Optimisatio
             if run.iteration > 0:
                 save_checkpoint(outputs.checkpoint, run, config)  # a crash loses no finished iteration
             raise
-    with atomic_path(outputs.config) as tmp:
-        tmp.write_text(config.to_toml())
-    write_exr(outputs.vdm, run.vdm(), half=outputs.half)
+    write_result(config, run.vdm(), outputs)
     outputs.checkpoint.unlink(missing_ok=True)
     return run
 
 
+def write_result(config: RunConfig, vdm: np.ndarray, outputs: Outputs) -> None:
+    """Writes OUT.toml, then OUT.exr (the result appears last), each atomically."""
+    with atomic_path(outputs.config) as tmp:
+        tmp.write_text(config.to_toml())
+    write_exr(outputs.vdm, vdm, half=outputs.half)
+
+
 def fit_brush(config: RunConfig, outputs: Outputs) -> dict:
-    """``fit``: recover a VDM from config.fit.target; returns the distance to the target."""
-    from .fit import FitLoss, displaced_pixels, load_target
+    """``fit``: recover a VDM from config.fit.target, baked from its UVs or optimised.
+
+    Returns the distance to the target (mean, max, count), the result's self-intersection
+    (fraction of faces), the method used and a note saying why.
+    """
+    from .fit import FitLoss, choose_method, displaced_pixels, load_target
+    from .metrics import self_intersection_ratio
 
     check_device(config.render.device)
     target_vertices, target_faces, target_displaced = load_target(config.fit.target)
-    loss = FitLoss((target_vertices, target_faces), config.fit, config.render, config.grid.resolution ** 2)
-    run = run_and_write(config, loss, outputs)
-    vdm = run.vdm()
-    return symmetric_surface_distance((vdm_to_vertices(vdm), grid_faces(config.grid.resolution)),
-                                      (target_vertices, target_faces), displaced_pixels(vdm), target_displaced)
+    config, vdm, note = choose_method(config)
+    if vdm is not None:
+        if outputs.resume:
+            raise InputError(f"--resume: {config.fit.target} is baked from its UVs, which leaves nothing to resume")
+        write_result(config, vdm, outputs)
+    else:
+        loss = FitLoss((target_vertices, target_faces), config.fit, config.render, config.grid.resolution ** 2)
+        vdm = run_and_write(config, loss, outputs).vdm()
+    vertices, faces = vdm_to_vertices(vdm), grid_faces(config.grid.resolution)
+    distance = symmetric_surface_distance((vertices, faces), (target_vertices, target_faces),
+                                          displaced_pixels(vdm), target_displaced)
+    return {**distance, "self_intersection": self_intersection_ratio(vertices, faces),
+            "method": config.fit.method, "note": note}
 
 
 def check_device(device: str) -> None:

@@ -12,6 +12,16 @@ MESH_SUFFIXES = (".ply", ".obj")
 
 def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
     """(V, 3) float32 vertices and (F, 3) uint32 triangles of a PLY or OBJ file (polygons split)."""
+    vertices, faces, _ = read_mesh_uvs(path)
+    return vertices, faces
+
+
+def read_mesh_uvs(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """``read_mesh`` plus the (V, 2) float32 texture coordinates, or None if the file has none.
+
+    OBJ ``vt`` (with ``f v/vt``) and PLY vertex properties ``s t``, ``u v`` or ``texture_u
+    texture_v`` are read; VTK's OBJ reader duplicates a vertex whose corners carry different ``vt``.
+    """
     import pyvista as pv
 
     path = Path(path)
@@ -35,16 +45,23 @@ def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
     vertices = np.asarray(mesh.points, np.float32)
     if not np.isfinite(vertices).all():
         raise InputError(f"{path}: expected finite vertex positions, found NaN or Inf")
-    return vertices, mesh.faces.reshape(-1, 4)[:, 1:].astype(np.uint32)
+    uvs = mesh.active_texture_coordinates
+    if uvs is not None:
+        uvs = np.asarray(uvs, np.float32)
+        if not np.isfinite(uvs).all():
+            raise InputError(f"{path}: expected finite texture coordinates, found NaN or Inf")
+    return vertices, mesh.faces.reshape(-1, 4)[:, 1:].astype(np.uint32), uvs
 
 
-def write_ply(path, vertices: np.ndarray, faces: np.ndarray) -> Path:
-    """Writes a binary PLY atomically."""
+def write_ply(path, vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray = None) -> Path:
+    """Writes a binary PLY atomically; ``uvs`` (V, 2), if given, become vertex properties ``u v``."""
     import pyvista as pv
 
     if Path(path).suffix.lower() != ".ply":
         raise InputError(f"{path}: expected a file name ending in .ply")
     mesh = pv.PolyData(np.asarray(vertices, np.float32), np.hstack([np.full((len(faces), 1), 3), faces]).astype(np.int64))
+    if uvs is not None:
+        mesh.active_texture_coordinates = np.asarray(uvs, np.float32)
     with atomic_path(path) as tmp:
         mesh.save(str(tmp), binary=True)
     return Path(path)
@@ -67,13 +84,13 @@ def write_obj(path, vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray = N
 
 
 def write_mesh(path, vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray = None) -> Path:
-    """Writes a PLY or OBJ by ``path``'s suffix (OBJ keeps ``uvs``, PLY has no place for them)."""
+    """Writes a PLY or OBJ by ``path``'s suffix, with ``uvs`` (V, 2) if given."""
     suffix = Path(path).suffix.lower()
     if suffix not in MESH_SUFFIXES:
         raise InputError(f"{path}: expected a mesh file name ending in {' or '.join(MESH_SUFFIXES)}")
     if suffix == ".obj":
         return write_obj(path, vertices, faces, uvs)
-    return write_ply(path, vertices, faces)
+    return write_ply(path, vertices, faces, uvs)
 
 
 def surface_points(vertices: np.ndarray, faces: np.ndarray, count: int, seed: int = 0) -> np.ndarray:
