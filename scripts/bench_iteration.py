@@ -56,9 +56,9 @@ def timed(fn, repeats):
     return statistics.median(times[1:])
 
 
-def sd21_sized_sds(seed: int = 0, dtype: torch.dtype = torch.float32):
+def sd21_sized_sds(seed: int = 0, dtype: torch.dtype = torch.float32, device: str = "cpu"):
     """SDS over SD 2.1-base-shaped UNet and VAE with random weights and random text embeddings;
-    the modules in ``dtype``, as load_components gives them."""
+    the modules in ``dtype`` on ``device``, as load_components gives them."""
     from diffusers import AutoencoderKL, DDPMScheduler, UNet2DConditionModel
 
     from vdm_mitsuba.guidance import SDS, DiffusionComponents
@@ -74,7 +74,7 @@ def sd21_sized_sds(seed: int = 0, dtype: torch.dtype = torch.float32):
                         sample_size=512)
     scheduler = DDPMScheduler(beta_schedule="scaled_linear", beta_start=0.00085, beta_end=0.012)
     for module in (unet, vae):
-        module.to(dtype).eval().requires_grad_(False)
+        module.to(device, dtype).eval().requires_grad_(False)
     parts = DiffusionComponents(unet=unet, vae=vae, text_encoder=None, tokenizer=None, scheduler=scheduler)
     return SDS(parts, torch.randn(2, 77, 1024, generator=torch.Generator().manual_seed(seed)), 100.0)
 

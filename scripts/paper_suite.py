@@ -174,10 +174,11 @@ def parse_args(argv):
 
 
 def run(args) -> int:
+    from vdm_mitsuba.backend import check_device
     from vdm_mitsuba.files import write_png
-    from vdm_mitsuba.jobs import check_device
     from vdm_mitsuba.preview import contact_sheet
 
+    check_device(args.device)  # CLIP and the model both run there
     if args.view_size < 16:
         raise InputError(f"--view-size {args.view_size}: expected at least 16 pixels")
     entries = read_prompts(args.prompts)
@@ -192,7 +193,6 @@ def run(args) -> int:
     if pending:
         from vdm_mitsuba.guidance import load_components, make_guidance, model_dtype
 
-        check_device(args.device)
         components = load_components(args.model, args.device, model_dtype("auto", args.device))
         for k in pending:  # every prompt is checked (and embedded) before the first brush runs
             g = configs[k].guidance

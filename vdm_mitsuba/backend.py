@@ -50,10 +50,34 @@ def configure_llvm() -> str:
     return found
 
 
-def mitsuba(device: str = "cpu"):
-    """The mitsuba module with the variant for ``device`` ('cpu' -> llvm_ad_rgb, 'cuda' -> cuda_ad_rgb)."""
+def check_device(device: str) -> None:
+    """Raises a one-line InputError unless ``device`` can run here.
+
+    'cuda' needs both torch's CUDA (the tensors, the diffusion model) and Dr.Jit's own CUDA
+    backend (the renderer), which loads the driver by itself and can fail where torch works.
+    """
     if device not in VARIANTS:
         raise InputError(f"--device {device!r}: expected one of {', '.join(VARIANTS)}")
+    if device == "cpu":
+        return
+    import torch
+
+    if not torch.cuda.is_available():
+        raise InputError("--device cuda: no CUDA device is available here; use --device cpu")
+    try:  # drjit loads below; a later llvm use in this process (a CPU comparison) must find a safe libLLVM
+        configure_llvm()
+    except InputError:
+        pass  # the CUDA backend needs no libLLVM
+    import drjit as dr
+
+    if not dr.has_backend(dr.JitBackend.CUDA):
+        raise InputError("--device cuda: torch sees a GPU but Dr.Jit's CUDA backend did not start "
+                         "(its driver check failed: libcuda.so missing or too old); use --device cpu")
+
+
+def mitsuba(device: str = "cpu"):
+    """The mitsuba module with the variant for ``device`` ('cpu' -> llvm_ad_rgb, 'cuda' -> cuda_ad_rgb)."""
+    check_device(device)
     if device == "cpu":
         configure_llvm()
     import mitsuba as mi

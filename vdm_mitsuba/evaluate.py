@@ -177,8 +177,10 @@ def run_eval(args) -> int:
              for k, path in enumerate(args.brushes)]
     clip = None
     if not args.no_clip and any(named):
+        from .backend import check_device
         from .clip import load_clip
 
+        check_device(args.device)
         clip = load_clip(args.clip, args.device)
         for prompt in filter(None, named):
             clip.check_text(clip_text(prompt))

@@ -87,7 +87,9 @@ class NormalMatch:
     """Mean squared difference between the grid's normal maps and the target's, same cameras."""
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, render: RenderConfig):
-        self.vertices = torch.from_numpy(np.asarray(vertices, np.float32))
+        # On the loop's device: dr.wrap picks the Dr.Jit backend from the tensor's device.
+        device = "cuda" if render.device == "cuda" else "cpu"
+        self.vertices = torch.from_numpy(np.asarray(vertices, np.float32)).to(device)
         self.renderer = NormalRenderer(faces, len(vertices), render.resolution, render.views, render.fov, render.device)
 
     def __call__(self, step: Step) -> torch.Tensor:
@@ -102,14 +104,18 @@ class SurfaceMatch:
     """
 
     def __init__(self, points: np.ndarray):
-        self.points = torch.from_numpy(np.asarray(points, np.float32))
-        self.tree = cKDTree(points)
+        self.points_cpu = np.asarray(points, np.float32)
+        self.points = torch.from_numpy(self.points_cpu)
+        self.tree = cKDTree(self.points_cpu)
 
     def __call__(self, step: Step) -> torch.Tensor:
         v = step.vertices
-        current = v.detach().numpy()
+        if self.points.device != v.device:  # moved once, to the loop's device
+            self.points = self.points.to(v.device)
+        current = v.detach().cpu().numpy()  # the nearest-point searches run on the CPU
         _, to_target = self.tree.query(current, workers=-1)
-        _, to_grid = cKDTree(current).query(self.points.numpy(), workers=-1)
+        _, to_grid = cKDTree(current).query(self.points_cpu, workers=-1)
+        to_target, to_grid = (torch.from_numpy(i).to(v.device) for i in (to_target, to_grid))
         return (((v - self.points[to_target]) ** 2).sum(1).mean()
                 + ((v[to_grid] - self.points) ** 2).sum(1).mean())
 

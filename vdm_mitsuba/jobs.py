@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .backend import check_device
 from .config import RunConfig
 from .errors import InputError, Interrupted
 from .files import atomic_path, check_output_path, write_exr, write_png
@@ -171,13 +172,6 @@ def fit_brush(config: RunConfig, outputs: Outputs) -> dict:
                                           displaced_pixels(vdm), target_displaced)
     return {**distance, "self_intersection": self_intersection_ratio(vertices, faces),
             "method": config.fit.method, "note": note}
-
-
-def check_device(device: str) -> None:
-    import torch
-
-    if device == "cuda" and not torch.cuda.is_available():
-        raise InputError("--device cuda: no CUDA device is available here; use --device cpu")
 
 
 def generate_brush(config: RunConfig, outputs: Outputs) -> Optimisation:

@@ -100,6 +100,10 @@ class NormalRenderer:
         Vertex gradients are sums over pixels accumulated with atomics; across threads their
         order, and so the last bits, vary from run to run, and the optimisation amplifies those
         bits. One thread fixes the order, so a seeded run, or a resumed one, repeats exactly.
+
+        Only on the CPU (llvm): CUDA kernels' atomic sums, Dr.Jit's and torch's backward alike,
+        have no fixed order, so a seeded ``--device cuda`` run does not repeat bit for bit
+        (docs/gpu.md); the thread count does nothing there.
         """
         threads = self.dr.thread_count()
         self.dr.set_thread_count(1)
