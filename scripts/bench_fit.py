@@ -1,40 +1,91 @@
-"""How well and how fast ``fit`` recovers the example targets at the default settings.
+"""How well and how fast ``fit`` recovers the example targets, by the UV bake and by the optimisation.
 
-    python scripts/bench_fit.py [--resolution 128] [--targets scenes/leaning_bump.exr scenes/ear.ply] [--json]
+    python scripts/bench_fit.py [--resolutions 128 512] [--routes bake optimise] [--iterations N] [--json]
 
-For each target: the symmetric distance between the recovered surface and the target's over
-their displaced regions (mean and max, brush radii) and the wall time of the whole job.
+Targets: scenes/leaning_bump.exr, scenes/ear.ply and the harder scenes/hook.ply and
+scenes/cave.ply (scripts/make_scenes.py; the latter two carry UVs, so they can be baked).
+For each target, resolution and route (``--method bake``, or ``--method optimise`` at the
+current defaults, ``--iterations`` overriding the count for a quick run):
+
+- the symmetric surface distance (mean, max, brush radii) between the result's grid mesh and
+  that of the VDM the target was made from, at the same resolution, over the clearly displaced
+  region: the pixels whose target displacement exceeds 0.02 radii;
+- the result's self-intersecting faces (vdm_mitsuba.metrics, the paper's measure), in %;
+- the wall time of the whole job.
+A route the target does not allow (a bake without UVs) is reported with the reason.
 """
 import argparse
 import json
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from vdm_mitsuba.cli import build_parser, resolve_config
-from vdm_mitsuba.jobs import Outputs, fit_brush
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from make_scenes import SHAPES, ear, shape_vdm  # noqa: E402
+
+from vdm_mitsuba.cli import build_parser, resolve_config  # noqa: E402
+from vdm_mitsuba.errors import InputError  # noqa: E402
+from vdm_mitsuba.files import read_exr  # noqa: E402
+from vdm_mitsuba.grid import grid_faces, vdm_to_vertices  # noqa: E402
+from vdm_mitsuba.jobs import Outputs, fit_brush  # noqa: E402
+from vdm_mitsuba.meshes import symmetric_surface_distance  # noqa: E402
+from vdm_mitsuba.metrics import self_intersection_ratio  # noqa: E402
+from vdm_mitsuba.vdm import resample  # noqa: E402
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
+CLEARLY_DISPLACED = 0.02  # radii
+# The VDM each target was made from, at a given resolution.
+REFERENCES = {"leaning_bump.exr": lambda r: resample(read_exr(SCENES / "leaning_bump.exr"), r),
+              "ear.ply": lambda r: resample(ear(256), r),
+              **{f"{name}.ply": (lambda r, s=shape: shape_vdm(s, r)) for name, shape in SHAPES.items()}}
+
+
+def score(vdm: np.ndarray, reference: np.ndarray) -> dict:
+    """Distance to ``reference`` over its clearly displaced pixels, and self-intersection."""
+    faces = grid_faces(len(vdm))
+    region = np.linalg.norm(reference, axis=-1).ravel() > CLEARLY_DISPLACED
+    vertices = vdm_to_vertices(vdm)
+    d = symmetric_surface_distance((vertices, faces), (vdm_to_vertices(reference), faces), region, region)
+    return {"mean_distance": round(d["mean"], 6), "max_distance": round(d["max"], 6),
+            "self_intersection_pct": round(100 * self_intersection_ratio(vertices, faces), 3)}
+
+
+def run(target: Path, resolution: int, route: str, iterations: int | None, folder: Path, progress: bool) -> dict:
+    out = folder / f"{target.stem}_{resolution}_{route}.exr"
+    argv = ["fit", str(target), "--out", str(out), "--resolution", str(resolution), "--method", route]
+    if iterations and route == "optimise":
+        argv += ["--iterations", str(iterations)]
+    start = time.perf_counter()
+    try:
+        fit_brush(resolve_config(build_parser().parse_args(argv)), Outputs(out, progress=progress))
+    except InputError as err:
+        return {"skipped": str(err)}
+    wall = time.perf_counter() - start
+    return {**score(read_exr(out), REFERENCES[target.name](resolution)), "wall_s": round(wall, 1)}
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--resolution", type=int, default=128)
-    parser.add_argument("--targets", nargs="+", default=[str(SCENES / "leaning_bump.exr"), str(SCENES / "ear.ply")])
+    parser.add_argument("--resolutions", type=int, nargs="+", default=[128, 512])
+    parser.add_argument("--routes", nargs="+", choices=["bake", "optimise"], default=["bake", "optimise"])
+    parser.add_argument("--iterations", type=int, help="optimisation steps (default: fit's own)")
+    parser.add_argument("--targets", nargs="+", default=sorted(REFERENCES), choices=sorted(REFERENCES))
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
-    results = {}
+    results = []
     with tempfile.TemporaryDirectory() as folder:
         for target in args.targets:
-            out = Path(folder) / (Path(target).stem + ".exr")
-            cli = build_parser().parse_args(["fit", target, "--out", str(out), "--resolution", str(args.resolution)])
-            start = time.perf_counter()
-            distance = fit_brush(resolve_config(cli), Outputs(out, progress=not args.json))
-            results[Path(target).name] = {"mean_distance": round(distance["mean"], 6),
-                                          "max_distance": round(distance["max"], 6),
-                                          "wall_s": round(time.perf_counter() - start, 1)}
-    print(json.dumps({"resolution": args.resolution, "targets": results}) if args.json else
-          "\n".join(f"{name}: {r}" for name, r in results.items()))
+            for resolution in args.resolutions:
+                for route in args.routes:
+                    row = run(SCENES / target, resolution, route, args.iterations, Path(folder), not args.json)
+                    results.append({"target": target, "resolution": resolution, "route": route, **row})
+                    if not args.json:
+                        print(json.dumps(results[-1]), flush=True)
+    if args.json:
+        print(json.dumps({"iterations": args.iterations or "fit's default", "results": results}))
 
 
 if __name__ == "__main__":

@@ -4,6 +4,14 @@ leaning_bump.exr : 128x128 VDM, a bump leaning sideways, lateral displacement up
                    radii with a slight overhang on its far side.
 ear.ply          : a sculpted ear-like lobe with a large overhang, as a displaced plane in
                    brush space (base on z = 0, +Z the normal), 256x256 vertices.
+hook.ply, cave.ply: harder targets for scripts/bench_fit.py, each a 129x129 grid from edge to
+                   edge of [-1, 1]^2 with UVs over [0, 1]^2 (as an artist exports a sculpted
+                   Blender Grid), so ``fit`` bakes them unless told ``--method optimise``:
+    hook : deeper, thinner and leaning further than the ear: a lobe 0.9 radii high and 0.2
+           wide whose top leans 0.6 radii over, most of its underside facing down.
+    cave : a lobe leaning 0.55 radii over a pit 0.25 radii deep dug under its overhang.
+Each shape is a displacement field of the rest position, so the VDM it was made from is known
+at any resolution (``shape_vdm``).
 """
 from pathlib import Path
 
@@ -33,7 +41,43 @@ def ear(resolution: int = 256) -> np.ndarray:
     return zero_border(np.stack([lean, curl, z], axis=-1).astype(np.float32))
 
 
+def hook(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(..., 3) displacement at rest positions (x, y): thin, tall, leaning far towards +X."""
+    lobe = np.exp(-((x + 0.25) / 0.2) ** 2 - (y / 0.32) ** 2)
+    return np.stack([0.6 * lobe ** 2, 0.05 * lobe * y, 0.9 * lobe], axis=-1)
+
+
+def cave(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(..., 3) displacement: a lobe leaning over towards +X above a pit under its overhang."""
+    lobe = np.exp(-((x + 0.15) / 0.24) ** 2 - (y / 0.36) ** 2)
+    pit = np.exp(-((x - 0.32) / 0.13) ** 2 - (y / 0.22) ** 2)
+    return np.stack([0.55 * lobe ** 2, np.zeros_like(x), 0.75 * lobe - 0.25 * pit], axis=-1)
+
+
+SHAPES = {"hook": hook, "cave": cave}
+
+
+def shape_vdm(shape, resolution: int) -> np.ndarray:
+    """(R, R, 3) the VDM a shape's mesh was made from, at the pixel centres of R."""
+    x, y = np.moveaxis(pixel_positions(resolution), -1, 0)
+    return zero_border(shape(x, y).astype(np.float32))
+
+
+def shape_mesh(shape, count: int = 129) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices (n^2, 3), faces and UVs (n^2, 2) of a count x count grid from edge to edge,
+    displaced by ``shape`` (its border vertices stay at rest, as a sculpt's would)."""
+    k = np.linspace(-1, 1, count)
+    y, x = np.meshgrid(k[::-1], k, indexing="ij")
+    moved = shape(x, y)
+    moved[[0, -1]], moved[:, [0, -1]] = 0, 0
+    rest = np.stack([x, y, np.zeros_like(x)], axis=-1)
+    vertices = (rest + moved).reshape(-1, 3).astype(np.float32)
+    return vertices, grid_faces(count), ((rest[..., :2].reshape(-1, 2) + 1) / 2).astype(np.float32)
+
+
 if __name__ == "__main__":
     write_exr(SCENES / "leaning_bump.exr", leaning_bump())
     write_ply(SCENES / "ear.ply", vdm_to_vertices(ear()), grid_faces(256))
+    for name, shape in SHAPES.items():
+        write_ply(SCENES / f"{name}.ply", *shape_mesh(shape))
     print("wrote", *sorted(p.name for p in SCENES.iterdir()))
