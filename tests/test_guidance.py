@@ -377,3 +377,22 @@ def test_stable_diffusion_2_1_base_step():
     loss.backward()
     assert torch.isfinite(loss) and torch.isfinite(normals.grad).all()
     assert normals.grad.abs().max() > 0
+
+
+def test_vae_checkpointing_changes_no_bit_of_the_gradient(parts):
+    """The encoder recomputed in backward, view by view (to save memory), gives exactly the kept graph's gradient."""
+    guidance = make_guidance("se-sds", parts, "a horn++")
+    assert guidance.vae.is_gradient_checkpointing
+
+    def normals_grad():
+        normals = torch.rand(2, 64, 64, 3, generator=torch.Generator().manual_seed(3)).requires_grad_(True)
+        guidance(Step(0, 10, None, normals, [], torch.Generator().manual_seed(SEED))).backward()
+        return normals.grad
+
+    checkpointed = normals_grad()
+    guidance.vae.disable_gradient_checkpointing()
+    try:
+        kept = normals_grad()
+    finally:
+        guidance.vae.enable_gradient_checkpointing()
+    assert checkpointed.abs().max() > 0 and torch.equal(checkpointed, kept)

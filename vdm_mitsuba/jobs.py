@@ -182,4 +182,5 @@ def generate_brush(config: RunConfig, outputs: Outputs) -> Optimisation:
     g = config.guidance
     components = load_components(g.model, config.render.device, model_dtype(g.precision, config.render.device))
     loss = make_guidance(g.name, components, g.prompt, g.cfg_scale, g.use_template, g.negative_prompt)
+    del components  # the guidance keeps the UNet and VAE; the text encoder (1.4 GB for SD 2.1) goes
     return run_and_write(config, loss, outputs)

@@ -62,6 +62,12 @@ class ScoreDistillation:
     def __init__(self, components: DiffusionComponents, embeddings: torch.Tensor,
                  cfg_scale: float):
         self.unet, self.vae = components.unet, components.vae
+        # The encoder's backward would keep every activation of N views at 512 px (most of a
+        # paper-settings iteration's 16+ GB on the CPU). Checkpointing keeps the block inputs
+        # and recomputes the rest in backward (the same numbers, one more encoder pass);
+        # slicing encodes, and so recomputes, one view at a time.
+        self.vae.enable_gradient_checkpointing()
+        self.vae.enable_slicing()
         self.embeddings = embeddings.to(self.unet.device, self.unet.dtype)
         self.alphas_cumprod = components.scheduler.alphas_cumprod.float()
         self.add_noise = components.scheduler.add_noise
