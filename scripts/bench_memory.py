@@ -11,6 +11,11 @@ the weights), each variant in a fresh process, and reports its peak resident mem
   recomputes its activations in backward instead of keeping them);
 - ``vae_levers_off``: the same with both levers off, as before them.
 About two minutes of CPU per iteration and variant on 2 cores.
+
+Measured on the 2-core, 24 GB machine (1 iteration, shared CPU, so the times are not clean):
+levers on, peak 7,597 MB (modules 4,048 MB), 291 s; levers off, already 16,338 MB peak when
+stopped part-way through its iteration (scripts/bench_iteration.py --guidance sd21 peaked at
+19 GB before the levers).
 """
 import argparse
 import json
