@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .backend import check_device
 from .brush import Brush
 from .config import RunConfig, resolve_config, run_options
 from .errors import InputError
@@ -23,14 +24,6 @@ from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES, PRECISIONS
 from .jobs import Callback, Outputs, run_job
 
 SNAPSHOT_EVERY = {"fit": 0, "generate": 500}  # iterations between snapshots and checkpoints
-
-
-def check_device(device: str) -> None:
-    """A one-line InputError when ``device`` is 'cuda' and this machine has no CUDA."""
-    import torch
-
-    if device == "cuda" and not torch.cuda.is_available():
-        raise InputError("--device cuda: no CUDA device is available here; use --device cpu")
 
 
 @dataclass(frozen=True)
@@ -108,12 +101,15 @@ def generate_from_config(config: RunConfig, outputs: Outputs, guide: Guide | Non
     from .guidance import make_guidance
 
     g, device = config.guidance, config.render.device
-    if guide is None:
+    own = guide is None
+    if own:
         guide = load_guide(g.model, device=device, precision=g.precision, guidance=g.name)
     elif (guide.model, guide.device, guide.precision) != (g.model, device, g.precision):
         raise InputError(f"the guide ({guide.model}, {guide.device}, {guide.precision}) does not match the config "
                          f"({g.model}, {device}, {g.precision})")
     loss = make_guidance(g.name, guide.components, g.prompt, g.cfg_scale, g.use_template, g.negative_prompt)
+    if own:  # the loss keeps the UNet and VAE; a guide of this run alone lets the text encoder (1.4 GB) go
+        del guide
     return run_job(config, loss, outputs, callback)
 
 
@@ -157,18 +153,41 @@ def _write_target(out: Path, target) -> Path:
 def fit_from_config(config: RunConfig, outputs: Outputs, callback: Callback | None = None,
                     target: tuple | None = None) -> Brush:
     """``fit`` for a resolved config; ``target`` (vertices, faces, displaced flags) given in memory,
-    else read from config.fit.target."""
-    from .fitting import FitLoss, displaced_pixels, load_target
+    else read from config.fit.target.
+
+    A mesh with UVs over the square is baked exactly (``fit.method`` auto or bake), anything else
+    optimised; the brush's config records the route taken and ``brush.info`` holds ``method``,
+    ``note`` (which route and why), ``distance`` (mean, max; brush radii) and ``self_intersection``
+    (fraction of faces).
+    """
+    from .fitting import FitLoss, choose_method, displaced_pixels, load_target, with_method
     from .grid import grid_faces, vdm_to_vertices
     from .meshes import symmetric_surface_distance
+    from .metrics import self_intersection_ratio
 
     check_device(config.render.device)
-    target_vertices, target_faces, displaced = target if target is not None else load_target(config.fit.target)
-    loss = FitLoss((target_vertices, target_faces), config.fit, config.render, config.grid.resolution ** 2)
-    brush = run_job(config, loss, outputs, callback)
-    brush.info["distance"] = symmetric_surface_distance(
-        (vdm_to_vertices(brush.vdm), grid_faces(config.grid.resolution)), (target_vertices, target_faces),
-        displaced_pixels(brush.vdm), displaced)
+    if target is None:
+        target_vertices, target_faces, displaced = load_target(config.fit.target)
+        config, baked, note = choose_method(config)
+    elif config.fit.method == "bake":
+        raise InputError("--method bake: an in-memory target has no UVs to bake; pass the mesh's file")
+    else:
+        (target_vertices, target_faces, displaced), baked = target, None
+        config, note = with_method(config, "optimise"), "optimised: an in-memory target has no UVs"
+    if baked is not None:
+        if outputs.resume:
+            raise InputError(f"--resume: {config.fit.target} is baked from its UVs, which leaves nothing to resume")
+        brush = Brush(baked, config, info={"iteration": 0})
+        if outputs.vdm is not None:
+            brush.save(outputs.vdm, half=outputs.half)
+    else:
+        loss = FitLoss((target_vertices, target_faces), config.fit, config.render, config.grid.resolution ** 2)
+        brush = run_job(config, loss, outputs, callback)
+    vertices, faces = vdm_to_vertices(brush.vdm), grid_faces(config.grid.resolution)
+    brush.info.update(method=config.fit.method, note=note,
+                      distance=symmetric_surface_distance((vertices, faces), (target_vertices, target_faces),
+                                                          displaced_pixels(brush.vdm), displaced),
+                      self_intersection=self_intersection_ratio(vertices, faces))
     return brush
 
 
@@ -186,5 +205,4 @@ def _with_options(function, command: str):
 _with_options(generate, "generate")
 _with_options(fit, "fit")
 
-__all__ = ["Brush", "Guide", "check_device", "fit", "fit_from_config", "generate", "generate_from_config",
-           "load_guide"]
+__all__ = ["Brush", "Guide", "fit", "fit_from_config", "generate", "generate_from_config", "load_guide"]

@@ -121,18 +121,27 @@ class OptimConfig:
 
 
 MATCHES = ("normals", "surface", "both")
+FIT_METHODS = ("auto", "bake", "optimise")
 
 
 @dataclass(frozen=True)
 class FitConfig:
-    """What ``fit`` matches: the target's normal maps, its surface (nearest points), or both."""
+    """How ``fit`` recovers the target: an exact bake of a mesh's UVs, or an optimisation that
+    matches the target's normal maps, its surface (nearest points), or both.
+
+    method: 'bake', 'optimise', or 'auto' (bake when the UVs allow it); a finished run's config
+    records the one it used.
+    """
 
     target: str = ""
     match: str = option("both", "--match", "match the target's normal maps, its surface, or both", MATCHES)
     surface_weight: float = 1.0
+    method: str = option("auto", "--method", "bake (exact, from the mesh's UVs), optimise, or auto: bake when the "
+                         "UVs allow it", FIT_METHODS)
 
     def __post_init__(self):
         _require(isinstance(self.target, str), "target", self.target, "a file path")
+        _require(self.method in FIT_METHODS, "method", self.method, " or ".join(FIT_METHODS))
         _require(self.match in MATCHES, "match", self.match, "normals, surface or both")
         _require(_number(self.surface_weight) and self.surface_weight >= 0, "surface_weight", self.surface_weight,
                  "a non-negative weight")

@@ -1,24 +1,27 @@
 """``fit``: recover a VDM brush from a target, a VDM EXR or a mesh in brush space.
 
-The grid's normal maps are matched to the target's, rendered from the same random cameras
+A mesh whose UVs cover [0, 1]^2 without folding is baked exactly (vdm_mitsuba.bake). Otherwise
+the grid's normal maps are matched to the target's, rendered from the same random cameras
 (and sampler seed) each iteration. A target also offers its surface itself: a symmetric
 nearest-point (Chamfer) term pulls grid vertices onto it and it onto the grid, which recovers
 large overhangs that normals alone reach only slowly (SPEC section 4).
 """
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-from .config import FitConfig, RenderConfig
+from .bake import UVError, bake
+from .config import FitConfig, RenderConfig, RunConfig
 from .errors import InputError
 from .files import read_exr
 from .grid import grid_faces, vdm_to_vertices
-from .meshes import MESH_SUFFIXES, read_mesh, surface_points
+from .meshes import MESH_SUFFIXES, read_mesh, read_mesh_uvs, surface_points
 from .render import NormalRenderer
 from .step import Step
-from .vdm import check_vdm
+from .vdm import check_vdm, zero_border
 
 DISPLACED = 1e-3  # radii: a vertex this far from its rest position counts as displaced
 
@@ -52,18 +55,58 @@ def target_from_arrays(target, name: str = "target") -> tuple[np.ndarray, np.nda
     if not np.isfinite(vertices).all() or faces.min() < 0 or faces.max() >= len(vertices):
         raise InputError(f"{name}: expected finite vertices and face indices below {len(vertices)}")
     vertices, faces = vertices.astype(np.float32), faces.astype(np.uint32)
+    check_brush_space(name, vertices)
+    return vertices, faces, np.abs(vertices[:, 2]) > DISPLACED
+
+
+def check_brush_space(name, vertices: np.ndarray) -> None:
+    """A one-line InputError when mesh ``vertices`` (V, 3) reach far outside the unit disk."""
     extent = np.abs(vertices[:, :2]).max()
     if extent > 2.0:
         raise InputError(f"{name}: expected a mesh in brush space (base on z = 0 inside the unit disk), "
                          f"but it reaches {extent:.3g} radii from the centre; scale it first")
-    return vertices, faces, np.abs(vertices[:, 2]) > DISPLACED
+
+
+def bake_target(path, resolution: int) -> np.ndarray:
+    """(R, R, 3) exact VDM of a mesh target from its UVs, border zeroed as Blender needs;
+    raises UVError with the reason when the target does not allow it."""
+    path = Path(path)
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        raise UVError("the target is a VDM image, not a mesh with UVs")
+    vertices, faces, uvs = read_mesh_uvs(path)
+    check_brush_space(path, vertices)
+    if uvs is None:
+        raise UVError("the mesh has no UVs")
+    return zero_border(bake(vertices, faces, uvs, resolution))
+
+
+def choose_method(config: RunConfig) -> tuple[RunConfig, np.ndarray | None, str]:
+    """The route of a fit: its config with fit.method resolved to 'bake' or 'optimise', the
+    baked VDM (None for the optimisation), and a line saying which route and why."""
+    method, note = config.fit.method, "optimised (--method optimise)"
+    if method != "optimise":
+        try:
+            vdm = bake_target(config.fit.target, config.grid.resolution)
+            return with_method(config, "bake"), vdm, "baked from the mesh's UVs (exact)"
+        except UVError as err:
+            if method == "bake":
+                raise UVError(f"--method bake: {config.fit.target}: {err}") from None
+            note = f"optimised: no exact UV bake, {err}"
+    return with_method(config, "optimise"), None, note
+
+
+def with_method(config: RunConfig, method: str) -> RunConfig:
+    """``config`` with its fit's route set to ``method``."""
+    return dataclasses.replace(config, fit=dataclasses.replace(config.fit, method=method))
 
 
 class NormalMatch:
     """Mean squared difference between the grid's normal maps and the target's, same cameras."""
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, render: RenderConfig):
-        self.vertices = torch.from_numpy(np.asarray(vertices, np.float32))
+        # On the loop's device: dr.wrap picks the Dr.Jit backend from the tensor's device.
+        device = "cuda" if render.device == "cuda" else "cpu"
+        self.vertices = torch.from_numpy(np.asarray(vertices, np.float32)).to(device)
         self.renderer = NormalRenderer(faces, len(vertices), render.resolution, render.views, render.fov, render.device)
 
     def __call__(self, step: Step) -> torch.Tensor:
@@ -78,14 +121,18 @@ class SurfaceMatch:
     """
 
     def __init__(self, points: np.ndarray):
-        self.points = torch.from_numpy(np.asarray(points, np.float32))
-        self.tree = cKDTree(points)
+        self.points_cpu = np.asarray(points, np.float32)
+        self.points = torch.from_numpy(self.points_cpu)
+        self.tree = cKDTree(self.points_cpu)
 
     def __call__(self, step: Step) -> torch.Tensor:
         v = step.vertices
-        current = v.detach().numpy()
+        if self.points.device != v.device:  # moved once, to the loop's device
+            self.points = self.points.to(v.device)
+        current = v.detach().cpu().numpy()  # the nearest-point searches run on the CPU
         _, to_target = self.tree.query(current, workers=-1)
-        _, to_grid = cKDTree(current).query(self.points.numpy(), workers=-1)
+        _, to_grid = cKDTree(current).query(self.points_cpu, workers=-1)
+        to_target, to_grid = (torch.from_numpy(i).to(v.device) for i in (to_target, to_grid))
         return (((v - self.points[to_target]) ** 2).sum(1).mean()
                 + ((v[to_grid] - self.points) ** 2).sum(1).mean())
 

@@ -90,9 +90,10 @@ def run_fit(args) -> int:
         brush = fit(args.target, callback=progress, **_api_arguments(args, "fit"))
     finally:
         progress.close()
-    distance = brush.info["distance"]
-    print(f"wrote {args.out} and {args.out.with_suffix('.toml')}; distance to the target over its displaced region: "
-          f"mean {distance['mean']:.4g}, max {distance['max']:.4g} brush radii")
+    info, distance = brush.info, brush.info["distance"]
+    print(f"{info['note']}; wrote {args.out} and {args.out.with_suffix('.toml')}; distance to the target over its "
+          f"displaced region: mean {distance['mean']:.4g}, max {distance['max']:.4g} brush radii; "
+          f"self-intersecting faces {100 * info['self_intersection']:.2f} %")
     return 0
 
 
