@@ -13,7 +13,8 @@ from vdm_mitsuba.grid import border_mask, grid_faces, rest_positions
 from vdm_mitsuba.jobs import build_optimisation
 from vdm_mitsuba.loop import Step
 from vdm_mitsuba.regularize import LaplacianRegularization
-from vdm_mitsuba.sobolev import FactorisedSolver, mesh_laplacian
+from vdm_mitsuba.laplacian import mesh_laplacian
+from vdm_mitsuba.sobolev import FactorisedSolver
 
 REPO = Path(__file__).resolve().parents[1]
 

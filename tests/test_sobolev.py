@@ -1,11 +1,12 @@
-"""The Laplacians against dense loops, and the preconditioner's round trip and residual."""
+"""The Laplacians against dense loops (the cotangent one written from large-steps' formula, as
+Text2VDM's release builds it), and the preconditioner's round trip and residual."""
 import numpy as np
 import pytest
 
 from vdm_mitsuba.adam import AdamState, uniform_adam
 from vdm_mitsuba.grid import border_mask, grid_faces, rest_positions
-from vdm_mitsuba.sobolev import (FactorisedSolver, SpectralSolver, combinatorial_laplacian, cotangent_laplacian,
-                                 grid_nested_dissection, mesh_laplacian, sobolev_solver)
+from vdm_mitsuba.laplacian import combinatorial_laplacian, cotangent_laplacian, mesh_laplacian
+from vdm_mitsuba.sobolev import FactorisedSolver, SpectralSolver, grid_nested_dissection, sobolev_solver
 
 
 def bumpy_grid(resolution, seed=0):
@@ -24,19 +25,22 @@ def dense_combinatorial(faces, n):
     return L
 
 
-def dense_cotangent(v, faces):
-    L = np.zeros((len(v), len(v)))
-    for f in faces:
-        for k in range(3):
-            a, b, c = f[k], f[(k + 1) % 3], f[(k + 2) % 3]
-            e1, e2 = v[b] - v[a], v[c] - v[a]
-            angle = np.arccos(e1 @ e2 / np.linalg.norm(e1) / np.linalg.norm(e2))
-            w = 0.5 / np.tan(angle)
-            L[b, c] -= w
-            L[c, b] -= w
-            L[b, b] += w
-            L[c, c] += w
-    return L
+def release_cotangent(v, faces):
+    """largesteps/geometry.py ``laplacian_cot`` step by step: side lengths A, B, C opposite each
+    corner, Heron's area, cot = (B^2 + C^2 - A^2) / area / 4 placed at L[v1, v2] (and so on),
+    L += L^T, then the column sums on the diagonal minus L."""
+    W = np.zeros((len(v), len(v)))
+    for v0, v1, v2 in faces:
+        A = np.linalg.norm(v[v1] - v[v2])
+        B = np.linalg.norm(v[v0] - v[v2])
+        C = np.linalg.norm(v[v0] - v[v1])
+        s = (A + B + C) / 2
+        area = np.sqrt(max(s * (s - A) * (s - B) * (s - C), 1e-12))
+        W[v1, v2] += (B * B + C * C - A * A) / area / 4
+        W[v2, v0] += (A * A + C * C - B * B) / area / 4
+        W[v0, v1] += (A * A + B * B - C * C) / area / 4
+    W += W.T
+    return np.diag(W.sum(axis=0)) - W
 
 
 def test_combinatorial_laplacian_matches_dense_reference():
@@ -46,15 +50,16 @@ def test_combinatorial_laplacian_matches_dense_reference():
 
 def test_cotangent_laplacian_matches_dense_reference():
     v, f = bumpy_grid(5)
-    np.testing.assert_allclose(cotangent_laplacian(v, f).toarray(), dense_cotangent(v, f), atol=1e-9)
+    np.testing.assert_allclose(cotangent_laplacian(v, f).toarray(), release_cotangent(v, f), atol=1e-9)
 
 
-def test_cotangent_laplacian_of_flat_grid_is_five_point_stencil():
+def test_cotangent_laplacian_of_flat_grid_is_twice_the_five_point_stencil():
+    """Each grid edge faces two 45-degree angles (cot 1 + cot 1); the diagonals face right angles."""
     v, f = rest_positions(6), grid_faces(6)
     L = cotangent_laplacian(v, f).toarray()
     interior = 2 * 6 + 2
-    assert L[interior, interior] == pytest.approx(4)
-    assert sorted(np.round(L[interior][L[interior] != 0], 6)) == [-1, -1, -1, -1, 4]
+    assert L[interior, interior] == pytest.approx(8)
+    assert sorted(np.round(L[interior][L[interior] != 0], 6)) == [-2, -2, -2, -2, 8]
 
 
 def test_nested_dissection_is_a_permutation():
@@ -107,7 +112,8 @@ def test_spectral_solve_equals_the_factorised_one_on_the_flat_grid(resolution):
     v, f = rest_positions(resolution), grid_faces(resolution)
     L = cotangent_laplacian(v, f)
     pinned = border_mask(resolution)
-    spectral = SpectralSolver(L, 15.0, resolution)
+    spectral = sobolev_solver(L, 15.0, pinned, resolution)
+    assert isinstance(spectral, SpectralSolver)
     factorised = FactorisedSolver(L, 15.0, pinned, resolution)
     b = np.zeros((len(v), 3), np.float32)
     b[~pinned] = np.random.default_rng(3).normal(size=(len(spectral.free), 3))

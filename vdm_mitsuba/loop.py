@@ -9,7 +9,8 @@ from .adam import AdamState, uniform_adam
 from .config import OptimConfig, RenderConfig
 from .grid import border_mask, grid_faces, vertices_to_vdm
 from .render import NormalRenderer, sample_cameras
-from .sobolev import SobolevSolver, mesh_laplacian, sobolev_solver
+from .laplacian import mesh_laplacian
+from .sobolev import SobolevSolver, sobolev_solver
 from .vdm import zero_border
 
 

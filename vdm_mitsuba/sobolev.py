@@ -17,45 +17,6 @@ from scipy import fft
 from .grid import border_mask
 
 
-def edges(faces: np.ndarray) -> np.ndarray:
-    """(E, 2) unique undirected edges of triangles ``faces`` (F, 3), smaller index first."""
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]).astype(np.int64)
-    return np.unique(np.sort(e, axis=1), axis=0)
-
-
-def _laplacian_from_weights(i, j, w, n) -> sp.csr_matrix:
-    adjacency = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n))
-    adjacency = adjacency.tocsr()
-    return (sp.diags(np.asarray(adjacency.sum(axis=1)).ravel()) - adjacency).tocsr()
-
-
-def combinatorial_laplacian(faces: np.ndarray, n: int) -> sp.csr_matrix:
-    """(n, n) L = D - A with unit weight per edge: L_ii = degree, L_ij = -1 for neighbours."""
-    e = edges(faces)
-    return _laplacian_from_weights(e[:, 0], e[:, 1], np.ones(len(e)), n)
-
-
-def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matrix:
-    """(n, n) cotangent Laplacian: edge (i, j) weighs (cot a + cot b) / 2 over its opposite angles."""
-    v = np.asarray(vertices, np.float64)
-    f = faces.astype(np.int64)
-    i, j, w = [], [], []
-    for k in range(3):
-        a, b, c = f[:, k], f[:, (k + 1) % 3], f[:, (k + 2) % 3]  # angle at a, opposite edge (b, c)
-        ab, ac = v[b] - v[a], v[c] - v[a]
-        cross = np.linalg.norm(np.cross(ab, ac), axis=1)
-        cot = np.einsum("ij,ij->i", ab, ac) / np.maximum(cross, 1e-12)
-        i.append(b), j.append(c), w.append(cot / 2)
-    return _laplacian_from_weights(np.concatenate(i), np.concatenate(j), np.concatenate(w), len(v))
-
-
-def mesh_laplacian(name: str, vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matrix:
-    """The (V, V) Laplacian ``name`` ('cotangent' or 'combinatorial') of a mesh (its initial shape)."""
-    if name == "cotangent":
-        return cotangent_laplacian(vertices, faces)
-    return combinatorial_laplacian(faces, len(vertices))
-
-
 LEAF_SIZE = 32  # the dissection leaves blocks of up to this many vertices whole (fastest solve, measured)
 
 
@@ -278,17 +239,19 @@ def _colour(nodes: np.ndarray, below: sp.csr_matrix) -> np.ndarray:
 
 
 class SpectralSolver(SobolevSolver):
-    """The flat grid with its border pinned, exactly: (I + lambda L)_FF is then the 5-point stencil
-    1 + 4 lambda, -lambda on the (R-2)^2 interior, which the 2-D sine transform (DST-I) diagonalises,
-    so a solve is two transforms and a division; no factorisation. Free vertices in row-major order.
+    """The flat grid with its border pinned, exactly: L restricted to the (R-2)^2 interior is then
+    ``scale`` times the 5-point stencil (4, -1; scale 2 for the cotangent Laplacian, whose two
+    45-degree angles give each grid edge cot + cot = 2), which the 2-D sine transform (DST-I)
+    diagonalises, so a solve is two transforms and a division; no factorisation. Free vertices
+    in row-major order.
     """
 
-    def __init__(self, laplacian: sp.spmatrix, lam: float, resolution: int):
+    def __init__(self, laplacian: sp.spmatrix, lam: float, resolution: int, scale: float):
         super().__init__(laplacian, lam, border_mask(resolution))
         m = resolution - 2
         stencil = 2 - 2 * np.cos(np.pi * np.arange(1, m + 1) / (m + 1))  # eigenvalues of tridiag(-1, 2, -1)
         self.shape = (m, m)
-        self.eigenvalues = (1 + self.lam * (stencil[:, None] + stencil[None, :])).astype(np.float32)
+        self.eigenvalues = (1 + self.lam * scale * (stencil[:, None] + stencil[None, :])).astype(np.float32)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, np.float32)
@@ -300,22 +263,28 @@ class SpectralSolver(SobolevSolver):
         return np.ascontiguousarray(x.transpose(1, 2, 0)).reshape(b.shape)
 
 
-def is_flat_grid_system(laplacian: sp.spmatrix, resolution: int, pinned: np.ndarray) -> bool:
-    """Whether ``laplacian`` on the grid's interior is the 5-point stencil and exactly the border
-    is pinned: the cotangent Laplacian of the flat grid (zero initial VDM, no region mask)."""
+def flat_grid_scale(laplacian: sp.spmatrix, resolution: int, pinned: np.ndarray) -> float | None:
+    """The s > 0 for which ``laplacian`` on the grid's interior is s times the 5-point stencil,
+    with exactly the border pinned (the cotangent Laplacian of the flat grid: zero initial VDM,
+    no region mask); None if there is none."""
     if not np.array_equal(pinned, border_mask(resolution)):
-        return False
+        return None
     m = resolution - 2
+    interior = np.flatnonzero(~pinned)
+    block = laplacian.tocsr()[interior][:, interior]
+    scale = float(block[0, 0]) / 4
+    if scale <= 0:
+        return None
     second_difference = sp.diags([-1.0, 2.0, -1.0], [-1, 0, 1], shape=(m, m))
     five_point = sp.kron(second_difference, sp.identity(m)) + sp.kron(sp.identity(m), second_difference)
-    interior = np.flatnonzero(~pinned)
-    deviation = abs(laplacian.tocsr()[interior][:, interior] - five_point)
-    return deviation.nnz == 0 or deviation.max() <= 1e-6
+    deviation = abs(block - scale * five_point)
+    return scale if deviation.nnz == 0 or deviation.max() <= 1e-6 * scale else None
 
 
 def sobolev_solver(laplacian: sp.spmatrix, lam: float, pinned: np.ndarray, resolution: int) -> SobolevSolver:
     """The fastest exact solver of the grid's (I + lambda L): spectral where the system is the flat
     grid's, else SuperLU in nested-dissection order. (lambda = 0, the identity, is factorised.)"""
-    if lam > 0 and is_flat_grid_system(laplacian, resolution, pinned):
-        return SpectralSolver(laplacian, lam, resolution)
+    scale = flat_grid_scale(laplacian, resolution, pinned) if lam > 0 else None
+    if scale is not None:
+        return SpectralSolver(laplacian, lam, resolution, scale)
     return FactorisedSolver(laplacian, lam, pinned, resolution)
