@@ -1,10 +1,13 @@
 """Bad input to ``vdm-mitsuba fit``: a one-line error naming it, exit status 2, nothing written."""
+import tomllib
+
 import numpy as np
 import OpenEXR
 import pytest
 from PIL import Image
 
 from vdm_mitsuba.cli import main
+from vdm_mitsuba.config import RunConfig
 from vdm_mitsuba.files import write_exr
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
 from vdm_mitsuba.initial import spike_vdm
@@ -109,3 +112,7 @@ def test_good_run_writes_vdm_and_config(tmp_path, capsys, target):
     assert code == 0
     assert sorted(p.name for p in out.parent.iterdir()) == ["brush.exr", "brush.toml"]
     assert "wrote" in capsys.readouterr().out
+    written = tomllib.loads((out.parent / "brush.toml").read_text())
+    assert written["result"] == {"skipped_steps": 0}
+    config = RunConfig.load(out.parent / "brush.toml")
+    assert RunConfig.from_dict(tomllib.loads(config.to_toml({"skipped_steps": 3}))) == config

@@ -1,8 +1,13 @@
-"""The loop's region mask: exact zeros outside while it holds, release, and resume across it."""
+"""The loop's region mask (exact zeros outside while it holds, grey values as the release forms
+them, release, resume across it) and its skipping of non-finite gradients."""
 import numpy as np
+import pytest
+import torch
 
 from vdm_mitsuba.config import OptimConfig, RenderConfig
-from vdm_mitsuba.grid import rest_positions
+from vdm_mitsuba.errors import NonFiniteGradients
+from vdm_mitsuba.grid import grid_faces, rest_positions
+from vdm_mitsuba.laplacian import mesh_laplacian
 from vdm_mitsuba.loop import Optimisation
 from vdm_mitsuba.vdm import pixel_positions
 
@@ -56,3 +61,76 @@ def border(res):
     ring[0], ring[-1], ring[:, 0], ring[:, -1] = True, True, True, True
     return ring.ravel()
 
+
+
+def linear_loss(weights, poisoned=()):
+    """sum(weights * vertices): a constant gradient ``weights`` (V, 3); NaN at iterations ``poisoned``."""
+    w = torch.from_numpy(weights)
+
+    def loss(step):
+        scale = float("nan") if step.iteration in poisoned else 1.0
+        return (w * step.vertices).sum() * scale
+    return loss
+
+
+def test_masked_steps_match_a_hand_computed_reference():
+    """Three steps with a grey mask against dense numpy: the gradient reaching u is the masked one
+    (and that is what is clipped), and the positions follow u_init + (u - u_init) * mask formed
+    from the unmasked u each time (the release's gen_inverse.py), black and border pinned."""
+    lam, lr, clip = 15.0, 0.05, 0.05
+    weights = np.random.default_rng(0).normal(size=(RES * RES, 3)).astype(np.float32)
+    v0 = rest_positions(RES)
+    v0[:, 2] = 0.1 * np.sin(3 * v0[:, 0])
+    mask = square_mask()
+    opt = Optimisation(v0, RES, linear_loss(weights), OptimConfig(iterations=4, lr=lr, lam=lam, grad_clip=clip),
+                       RenderConfig(resolution=16, views=1), mask, 1.0)
+    opt.step(), opt.step(), opt.step()
+
+    free = np.flatnonzero(~(border(RES) | (mask <= 0)))
+    pinned = np.setdiff1d(np.arange(RES * RES), free)
+    system = np.eye(RES * RES) + lam * mesh_laplacian("cotangent", v0, grid_faces(RES)).toarray()
+    ff, fp = system[np.ix_(free, free)], system[np.ix_(free, pinned)]
+    u_init = ff @ v0[free] + fp @ v0[pinned]
+    u, m, s = u_init.copy(), np.zeros_like(u_init), np.zeros_like(u_init)
+    for t in (1, 2, 3):
+        g = mask[free, None] * np.linalg.solve(ff, weights[free].astype(np.float64))
+        g *= min(1.0, clip / np.linalg.norm(g))
+        m, s = 0.9 * m + 0.1 * g, 0.999 * s + 0.001 * g * g
+        u -= lr * (m / (1 - 0.9 ** t)) / (np.sqrt(s.max() / (1 - 0.999 ** t)) + 1e-8)
+    expected = v0.astype(np.float64)
+    expected[free] = np.linalg.solve(ff, u_init + (u - u_init) * mask[free, None] - fp @ v0[pinned])
+    assert np.abs(expected - v0).max() > 1e-3
+    np.testing.assert_allclose(opt.vertices, expected, atol=2e-6)
+
+
+def test_a_non_finite_gradient_skips_the_step_and_is_counted_and_resumed():
+    weights = np.random.default_rng(1).normal(size=(RES * RES, 3)).astype(np.float32)
+    config = OptimConfig(iterations=5, lr=0.01)
+
+    def optimisation(poisoned):
+        return Optimisation(rest_positions(RES), RES, linear_loss(weights, poisoned), config,
+                            RenderConfig(resolution=16, views=1))
+
+    poisoned = optimisation({1, 3})
+    poisoned.step()
+    before = poisoned.state_dict()
+    assert np.isnan(poisoned.step())
+    after = poisoned.state_dict()
+    assert after["iteration"] == 2 and poisoned.skipped == [1]
+    for key in ("u", "adam_m", "adam_v", "adam_t"):
+        np.testing.assert_array_equal(after[key], before[key])
+    resumed = optimisation({1, 3})
+    resumed.load_state_dict(after)
+    poisoned.run(progress=False), resumed.run(progress=False)
+    assert poisoned.skipped == resumed.skipped == [1, 3]
+    assert np.isfinite(poisoned.vertices).all()
+    np.testing.assert_array_equal(resumed.vertices, poisoned.vertices)
+
+
+def test_most_recent_steps_skipped_stops_the_run():
+    weights = np.ones((RES * RES, 3), np.float32)
+    opt = Optimisation(rest_positions(RES), RES, linear_loss(weights, range(3, 100)), OptimConfig(iterations=100),
+                       RenderConfig(resolution=16, views=1))
+    with pytest.raises(NonFiniteGradients, match=r"11 of the last 20 iterations .* non-finite"):
+        opt.run(progress=False)
+    assert opt.iteration == 3 + 11

@@ -160,9 +160,11 @@ class RunConfig:
                 for section in mine for key, value in mine[section].items()
                 if theirs.get(section, {}).get(key) != value]
 
-    def to_toml(self) -> str:
+    def to_toml(self, result: dict | None = None) -> str:
+        """The config as TOML; ``result`` (what the run reported, e.g. its skipped steps) goes in a
+        ``[result]`` table, which ``from_dict`` reads past."""
         lines = []
-        for section, values in self.to_dict().items():
+        for section, values in {**self.to_dict(), **({"result": result} if result else {})}.items():
             lines.append(f"[{section}]")
             lines += [f"{key} = {_toml_value(value)}" for key, value in values.items()]
             lines.append("")
@@ -172,6 +174,7 @@ class RunConfig:
     def from_dict(cls, data: dict, source: str = "config") -> "RunConfig":
         sections = {"grid": GridConfig, "render": RenderConfig, "optim": OptimConfig, "fit": FitConfig,
                     "guidance": GuidanceConfig}
+        data = {name: values for name, values in data.items() if name != "result"}  # a record, not config
         unknown = set(data) - set(sections)
         if unknown:
             raise InputError(f"{source}: unknown section(s) {', '.join(sorted(unknown))}; expected {', '.join(sections)}")

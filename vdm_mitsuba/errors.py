@@ -8,6 +8,10 @@ class InputError(ValueError):
     """Bad user input (a file, a flag, a config field). The CLI prints it as one line."""
 
 
+class NonFiniteGradients(InputError):
+    """Most recent iterations had NaN or Inf gradients (usually fp16/bf16 overflow): the run stops."""
+
+
 class Interrupted(Exception):
     """The run stopped early on request; its checkpoint is saved."""
 

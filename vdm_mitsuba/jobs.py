@@ -136,7 +136,7 @@ def run_and_write(config: RunConfig, loss_term, outputs: Outputs) -> Optimisatio
                 save_checkpoint(outputs.checkpoint, run, config)  # a crash loses no finished iteration
             raise
     with atomic_path(outputs.config) as tmp:
-        tmp.write_text(config.to_toml())
+        tmp.write_text(config.to_toml({"skipped_steps": len(run.skipped)}))
     write_exr(outputs.vdm, run.vdm(), half=outputs.half)
     outputs.checkpoint.unlink(missing_ok=True)
     return run

@@ -7,11 +7,14 @@ from tqdm import tqdm
 
 from .adam import AdamState, uniform_adam
 from .config import OptimConfig, RenderConfig
+from .errors import NonFiniteGradients
 from .grid import border_mask, grid_faces, vertices_to_vdm
 from .render import NormalRenderer, sample_cameras
 from .laplacian import mesh_laplacian
 from .sobolev import SobolevSolver, sobolev_solver
 from .vdm import zero_border
+
+SKIP_WINDOW = 20  # iterations over which skipped (non-finite) steps are counted; most skipped stops the run
 
 
 class Step:
@@ -76,6 +79,7 @@ class Optimisation:
         self.adam = AdamState.zeros(self.u.shape)
         self.device = "cuda" if render.device == "cuda" else "cpu"
         self.iteration = 0
+        self.skipped: list[int] = []  # iterations whose gradient was not finite (nothing changed)
         self.last_normals = None
 
     def _solver(self, masked: bool) -> SobolevSolver:
@@ -116,22 +120,47 @@ class Optimisation:
         with self.renderer.deterministic_gradients():
             loss.backward()
         grad = vertices.grad.cpu().numpy() if vertices.grad is not None else np.zeros_like(self.vertices)
+        normals = None if step._normals is None else step._normals.detach().cpu()
+        if not np.isfinite(grad).all():  # an fp16/bf16 overflow: stepping would poison u and Adam for good
+            self.last_normals = normals
+            self._skip()
+            return float(loss.detach())
         grad_u = self.solver.solve(grad[self.solver.free])
+        if self.masked:  # d/du of u_init + (u - u_init) * mask: the clip sees the masked gradient
+            grad_u *= self.mask[self.solver.free, None]
         norm = float(np.linalg.norm(grad_u))
         if norm > opt.grad_clip:
             grad_u *= opt.grad_clip / norm
         lr = opt.lr * opt.lr_decay ** (self.iteration // opt.lr_decay_every)
         update, adam = uniform_adam(self.adam, grad_u, lr)
         u = self.u - update
-        if self.masked:  # grey mask values confine in differential space, as the release does
-            u = self.u_init + (u - self.u_init) * self.mask[self.solver.free, None]
-        vertices = self.solver.from_differential(u, self.vertices)
-        normals = None if step._normals is None else step._normals.detach().cpu()
+        vertices = self.solver.from_differential(self._confined(u), self.vertices)
         self.u, self.adam, self.vertices, self.last_normals = u, adam, vertices, normals
         self.iteration += 1
         if self._mask_ends():
             self._release_mask()
         return float(loss.detach())
+
+    def _confined(self, u: np.ndarray) -> np.ndarray:
+        """The u the positions follow: while the mask holds, u_init + (u - u_init) * mask, formed
+        afresh from the unmasked u each iteration as the release does (so grey values scale the
+        offset once, not once per step)."""
+        if not self.masked:
+            return u
+        return self.u_init + (u - self.u_init) * self.mask[self.solver.free, None]
+
+    def _skip(self) -> None:
+        """Counts the iteration without changing u, Adam or the positions; stops the run when
+        most of the last ``SKIP_WINDOW`` iterations were skipped."""
+        self.skipped.append(self.iteration)
+        self.iteration += 1
+        if self._mask_ends():
+            self._release_mask()
+        recent = sum(1 for k in self.skipped if k >= self.iteration - SKIP_WINDOW)
+        if recent > SKIP_WINDOW // 2:
+            raise NonFiniteGradients(f"{recent} of the last {SKIP_WINDOW} iterations had a non-finite (NaN or Inf) "
+                                     f"gradient and were skipped, the last at iteration {self.iteration - 1}; "
+                                     "with --precision fp16 or bf16, use fp32")
 
     def _mask_ends(self) -> bool:
         """Whether the mask has held for its share of the run and iterations remain without it."""
@@ -146,7 +175,7 @@ class Optimisation:
                   unit="it", dynamic_ncols=True) as bar:
             while self.iteration < self.optim.iterations:
                 loss = self.step()
-                bar.set_postfix(loss=f"{loss:.4g}", refresh=False)
+                bar.set_postfix(loss=f"{loss:.4g}", skipped=len(self.skipped), refresh=False)
                 bar.update(1)
                 if on_step is not None:
                     on_step(self, loss)
@@ -158,7 +187,7 @@ class Optimisation:
     def state_dict(self) -> dict:
         """Everything a resumed run needs (positions follow from u; seeds from the iteration)."""
         return {"iteration": self.iteration, "u": self.u, "adam_m": self.adam.m, "adam_v": self.adam.v,
-                "adam_t": self.adam.t}
+                "adam_t": self.adam.t, "skipped": np.array(self.skipped, np.int64)}
 
     def load_state_dict(self, state: dict) -> None:
         self.iteration = int(state["iteration"])
@@ -167,4 +196,5 @@ class Optimisation:
         self.u = np.asarray(state["u"], np.float32)
         self.adam = AdamState(np.asarray(state["adam_m"], np.float32), np.asarray(state["adam_v"], np.float32),
                               int(state["adam_t"]))
-        self.vertices = self.solver.from_differential(self.u, self.vertices)
+        self.skipped = [int(k) for k in state.get("skipped", ())]
+        self.vertices = self.solver.from_differential(self._confined(self.u), self.vertices)
