@@ -193,7 +193,7 @@ def run(args) -> int:
         from vdm_mitsuba.guidance import load_components, make_guidance, model_dtype
 
         check_device(args.device)
-        components = load_components(args.model, args.device, model_dtype("auto", args.device))
+        components = load_components(args.model, args.device, model_dtype(configs[pending[0]].guidance.precision))
         for k in pending:  # every prompt is checked (and embedded) before the first brush runs
             g = configs[k].guidance
             try:

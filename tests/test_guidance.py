@@ -13,6 +13,7 @@ import pytest
 import torch
 from diffusers import DDPMScheduler
 
+from vdm_mitsuba.config import GuidanceConfig
 from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.guidance import (NEGATIVE_PROMPT, TEMPLATE, distillation_loss,
                                   load_components, make_guidance, model_dtype, sample_timestep,
@@ -257,8 +258,8 @@ def test_make_tiny_model_folder_loads_through_the_loader(tiny_folder):
     half = load_components(str(tiny_folder), dtype=torch.float16)
     assert half.unet.dtype == half.vae.dtype == torch.float16
     assert half.text_encoder.dtype == torch.float32
-    assert load_components(str(tiny_folder), dtype=model_dtype("bf16", "cpu")).unet.dtype == torch.bfloat16
-    assert model_dtype("auto", "cpu") == torch.float32 and model_dtype("auto", "cuda") == torch.float16
+    assert load_components(str(tiny_folder), dtype=model_dtype("bf16")).unet.dtype == torch.bfloat16
+    assert model_dtype(GuidanceConfig(prompt="a horn").precision) == torch.float32, "the release's fp32"
 
 
 @pytest.mark.parametrize("component", ["unet", "vae", "text_encoder", "tokenizer", "scheduler"])

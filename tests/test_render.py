@@ -4,6 +4,7 @@ import math
 import numpy as np
 import torch
 
+from vdm_mitsuba.config import RenderConfig
 from vdm_mitsuba.grid import grid_faces, rest_positions
 from vdm_mitsuba.render import BACKGROUND, Camera, NormalRenderer, sample_cameras
 
@@ -22,7 +23,8 @@ def test_cameras_are_seeded_and_in_range():
     a = sample_cameras(np.random.default_rng(3), 50)
     b = sample_cameras(np.random.default_rng(3), 50)
     assert a == b
-    assert all(0 <= c.elevation <= math.pi / 3 and 0 <= c.azimuth < 2 * math.pi for c in a)
+    assert all(math.radians(10) <= c.elevation <= math.pi / 3 and 0 <= c.azimuth < 2 * math.pi for c in a)
+    assert RenderConfig().elevation == (math.radians(10), math.radians(60)), "the release's range"
     assert all(np.isclose(np.linalg.norm(c.origin), 2.8) for c in a)
 
 

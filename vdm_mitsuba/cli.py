@@ -62,7 +62,7 @@ def _add_run_options(parser, command: str):
     add("--laplacian-reg", dest="laplacian_reg", type=float,
         help="add W * sum |L (v - v0)|^2 to the loss: the regularised baseline, with --lambda 0 (default 0, off)")
     add("--seed", type=int, help="random seed (default 201, the authors')")
-    add("--device", choices=["cpu", "cuda"], help="cpu (Mitsuba llvm, default) or cuda (Mitsuba cuda, fp16 model)")
+    add("--device", choices=["cpu", "cuda"], help="cpu (Mitsuba llvm, default) or cuda (Mitsuba cuda)")
     parser.add_argument("--half", action="store_true", help="write a half-float EXR (Blender's baker default)")
     parser.add_argument("--snapshot-every", type=integer, default=SNAPSHOT_EVERY[command],
                         help=f"write OUT_snapshots/ and a checkpoint every K iterations, 0 for never "
@@ -88,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="use the prompt as given, without the authors' 'a DSLR normal map of a ...' template")
     add("--negative-prompt", help="unconditional prompt (default 'worst quality, low quality, bad geometry')")
     add("--precision", choices=PRECISIONS,
-        help="UNet/VAE numbers: auto (default) = fp16 on CUDA, fp32 on CPU; bf16 about halves CPU time")
+        help="UNet/VAE numbers: fp32 (default, as the authors run), bf16 (about halves CPU time) or fp16 (CUDA)")
 
     fit = commands.add_parser("fit", help="turn a VDM or a sculpted mesh (PLY/OBJ, brush space) into a VDM brush",
                               description="Recover a VDM brush from TARGET by matching its normal maps and surface.")

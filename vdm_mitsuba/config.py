@@ -44,7 +44,7 @@ class RenderConfig:
     views: int = 4
     fov: float = 45.0  # degrees
     radius: float = 2.8  # brush radii from the centre
-    elevation_min: float = 0.0  # degrees
+    elevation_min: float = 10.0  # degrees; the release's sample_view_obj (the paper's text says 0)
     elevation_max: float = 60.0
     device: str = "cpu"
 
@@ -105,9 +105,11 @@ class FitConfig:
 
 
 GUIDANCE_NAMES = ("se-sds", "sds", "csd")
-# The UNet's and VAE's number format. auto: fp16 on CUDA (as the authors run), fp32 on the CPU;
-# bf16 about halves the CPU's guidance time (measured), at coarser noise predictions.
-PRECISIONS = ("auto", "fp32", "bf16", "fp16")
+# The UNet's and VAE's number format. fp32, as the authors' release runs them (sd.py loads the
+# model without a dtype): with CFG 100 the difference of two noise predictions is amplified a
+# hundredfold, and the VAE's backward has no loss scaling. bf16 about halves the CPU's guidance
+# time (measured) and fp16 CUDA's, at coarser noise predictions and a risk of non-finite steps.
+PRECISIONS = ("fp32", "bf16", "fp16")
 DEFAULT_MODEL = "stabilityai/stable-diffusion-2-1-base"  # the model the authors use
 # Text2VDM's release wraps every prompt like this; the negative prompt is its unconditional.
 TEMPLATE = ("a DSLR normal map of a {prompt}, 3d model, best quality, high quality, "
@@ -129,7 +131,7 @@ class GuidanceConfig:
     cfg_scale: float = 100.0
     use_template: bool = True
     negative_prompt: str = NEGATIVE_PROMPT
-    precision: str = "auto"  # one of PRECISIONS
+    precision: str = "fp32"  # one of PRECISIONS
 
     def __post_init__(self):
         _require(bool(self.prompt.strip()), "prompt", self.prompt, "a non-empty text")

@@ -168,6 +168,6 @@ def generate_brush(config: RunConfig, outputs: Outputs) -> Optimisation:
 
     check_device(config.render.device)
     g = config.guidance
-    components = load_components(g.model, config.render.device, model_dtype(g.precision, config.render.device))
+    components = load_components(g.model, config.render.device, model_dtype(g.precision))
     loss = make_guidance(g.name, components, g.prompt, g.cfg_scale, g.use_template, g.negative_prompt)
     return run_and_write(config, loss, outputs)

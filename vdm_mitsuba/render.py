@@ -36,9 +36,10 @@ class Camera:
                 self.radius * math.sin(self.elevation)]
 
 
-def sample_cameras(rng: np.random.Generator, count: int, elevation=(0.0, math.pi / 3),
+def sample_cameras(rng: np.random.Generator, count: int, elevation=(math.pi / 18, math.pi / 3),
                    radius: float = 2.8, fov: float = 45.0) -> list[Camera]:
-    """``count`` cameras with elevation ~ U(elevation) and azimuth ~ U(0, 2 pi) (paper, section 4)."""
+    """``count`` cameras with elevation ~ U(elevation) and azimuth ~ U(0, 2 pi); by default
+    10 to 60 degrees, the release's ``sample_view_obj`` (the paper's section 4 says 0 to 60)."""
     el = rng.uniform(*elevation, size=count)
     az = rng.uniform(0.0, 2 * math.pi, size=count)
     return [Camera(float(e), float(a), radius, fov) for e, a in zip(el, az)]

@@ -56,10 +56,8 @@ def _resolve(model: str) -> Path:
     return resolve_model(model, "--model", _HUB_FILES, "a diffusers folder")
 
 
-def model_dtype(precision: str, device: str) -> torch.dtype:
-    """The UNet's and VAE's dtype for a GuidanceConfig.precision on ``device``."""
-    if precision == "auto":
-        precision = "fp16" if device == "cuda" else "fp32"
+def model_dtype(precision: str) -> torch.dtype:
+    """The UNet's and VAE's dtype for a GuidanceConfig.precision."""
     return {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
 
 
@@ -68,8 +66,8 @@ def load_components(model: str = DEFAULT_MODEL, device: str | torch.device = "cp
     """Load unet, vae, text_encoder, tokenizer and scheduler from a diffusers folder or the
     local cache copy of a hub id, frozen in eval mode on ``device``.
 
-    The UNet and VAE take ``dtype`` (float16 on CUDA halves memory and time); the text encoder
-    stays float32, its embeddings are cast where used.
+    The UNet and VAE take ``dtype`` (float32 as the authors run; float16 on CUDA halves memory
+    and time, opt-in); the text encoder stays float32, its embeddings are cast where used.
     """
     quiet_libraries()
     folder = _resolve(model)
