@@ -9,7 +9,7 @@ import tomllib
 from pathlib import Path
 
 from .brush_cli import BRUSH_COMMANDS, add_brush_commands, integer
-from .config import GUIDANCE_NAMES, PRECISIONS
+from .config import GUIDANCE_NAMES, NORMAL_SPACES, PRECISIONS
 from .errors import InputError, exit_status
 from .evaluate import EVAL_COMMANDS, add_eval_command
 
@@ -18,6 +18,7 @@ RUN_FIELDS = {
     "resolution": ("grid", "resolution"), "init": ("grid", "init"), "mask": ("grid", "mask"),
     "mask_ratio": ("grid", "mask_ratio"),
     "render_resolution": ("render", "resolution"), "views": ("render", "views"), "device": ("render", "device"),
+    "normal_space": ("render", "normal_space"),
     "iterations": ("optim", "iterations"), "lr": ("optim", "lr"), "lam": ("optim", "lam"),
     "laplacian": ("optim", "laplacian"), "laplacian_reg": ("optim", "laplacian_reg"), "seed": ("optim", "seed"),
     "target": ("fit", "target"), "match": ("fit", "match"),
@@ -25,8 +26,10 @@ RUN_FIELDS = {
     "cfg_scale": ("guidance", "cfg_scale"), "use_template": ("guidance", "use_template"),
     "negative_prompt": ("guidance", "negative_prompt"), "precision": ("guidance", "precision"),
 }
-# fit converges in hundreds of steps on coarser renders; generate keeps the paper's settings.
-COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 1000, "lr": 0.03}, "render": {"resolution": 256}},
+# fit converges in hundreds of steps on coarser renders, and compares its renders with the
+# target's, which brush-space face normals serve best; generate keeps the paper's settings.
+COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 1000, "lr": 0.03},
+                            "render": {"resolution": 256, "normal_space": "world"}},
                     "generate": {}}
 SNAPSHOT_EVERY = {"fit": 0, "generate": 500}
 
@@ -63,6 +66,9 @@ def _add_run_options(parser, command: str):
         help="add W * sum |L (v - v0)|^2 to the loss: the regularised baseline, with --lambda 0 (default 0, off)")
     add("--seed", type=int, help="random seed (default 201, the authors')")
     add("--device", choices=["cpu", "cuda"], help="cpu (Mitsuba llvm, default) or cuda (Mitsuba cuda)")
+    add("--normal-space", dest="normal_space", choices=NORMAL_SPACES,
+        help=f"normal maps: release (the authors' first-view clip space), camera (each view's) or world "
+             f"(default {_default(command, 'render', 'normal_space')})")
     parser.add_argument("--half", action="store_true", help="write a half-float EXR (Blender's baker default)")
     parser.add_argument("--snapshot-every", type=integer, default=SNAPSHOT_EVERY[command],
                         help=f"write OUT_snapshots/ and a checkpoint every K iterations, 0 for never "

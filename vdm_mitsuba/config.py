@@ -14,6 +14,9 @@ from .errors import InputError
 from .vdm import MIN_RESOLUTION
 
 LAPLACIANS = ("cotangent", "combinatorial")
+# The normal maps' space (vdm_mitsuba.render): the release's first-view clip space, each view's
+# camera frame, or brush (world) space.
+NORMAL_SPACES = ("release", "camera", "world")
 
 
 def _require(ok: bool, name: str, value, expected: str):
@@ -47,6 +50,7 @@ class RenderConfig:
     elevation_min: float = 10.0  # degrees; the release's sample_view_obj (the paper's text says 0)
     elevation_max: float = 60.0
     device: str = "cpu"
+    normal_space: str = "release"  # one of NORMAL_SPACES
 
     def __post_init__(self):
         _require(isinstance(self.resolution, int) and self.resolution >= MIN_RESOLUTION, "render_resolution",
@@ -57,6 +61,7 @@ class RenderConfig:
         _require(0 <= self.elevation_min <= self.elevation_max < 90, "elevation_min/elevation_max",
                  (self.elevation_min, self.elevation_max), "0 <= min <= max < 90 degrees")
         _require(self.device in ("cpu", "cuda"), "device", self.device, "'cpu' or 'cuda'")
+        _require(self.normal_space in NORMAL_SPACES, "normal_space", self.normal_space, " or ".join(NORMAL_SPACES))
 
     @property
     def elevation(self) -> tuple[float, float]:

@@ -48,7 +48,8 @@ class NormalMatch:
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, render: RenderConfig):
         self.vertices = torch.from_numpy(np.asarray(vertices, np.float32))
-        self.renderer = NormalRenderer(faces, len(vertices), render.resolution, render.views, render.fov, render.device)
+        self.renderer = NormalRenderer(faces, len(vertices), render.resolution, render.views, render.fov, render.device,
+                                       render.normal_space)
 
     def __call__(self, step: Step) -> torch.Tensor:
         target = self.renderer.render(self.vertices, step.cameras, seed=step.render_seed)

@@ -67,7 +67,8 @@ class Optimisation:
                  render: RenderConfig, mask: np.ndarray | None = None, mask_ratio: float = 1.0):
         self.resolution, self.loss_term, self.optim, self.render_config = resolution, loss_term, optim, render
         faces = grid_faces(resolution)
-        self.renderer = NormalRenderer(faces, len(vertices0), render.resolution, render.views, render.fov, render.device)
+        self.renderer = NormalRenderer(faces, len(vertices0), render.resolution, render.views, render.fov, render.device,
+                                       render.normal_space)
         self.laplacian = mesh_laplacian(optim.laplacian, vertices0, faces)
         self.vertices = np.array(vertices0, np.float32)
         self.mask = None if mask is None else np.asarray(mask, np.float32).ravel()

@@ -1,9 +1,17 @@
 """Normal maps of a triangle mesh from Mitsuba's differentiable ``aov`` integrator.
 
-The mesh's vertex positions are Dr.Jit variables; ``render`` is wrapped with ``dr.wrap`` so it
+The mesh's vertex positions (and, where the normal space needs them, its vertex normals,
+computed here in torch) are Dr.Jit variables; ``render`` is wrapped with ``dr.wrap`` so it
 takes and returns torch tensors and torch's backward reaches the positions. All N views of an
 iteration are rendered in one pass with Mitsuba's ``batch`` sensor (one film N R wide), which
 SPEC section 4 measured faster than N separate renders. Only this module imports Mitsuba.
+
+Normal spaces (docs/fidelity.md compares them with the release and the paper):
+  release  the authors' ``normal_render``: smooth area-weighted vertex normals of the first
+           view's clip-space positions (before the perspective divide), the same for all views.
+  camera   smooth vertex normals, each view in its own camera frame (x right, y up, z towards
+           the camera: a frontal face is (0.5, 0.5, 1)).
+  world    face normals in brush space, +Z up: the flat plane is (0.5, 0.5, 1) from any view.
 """
 import contextlib
 import math
@@ -15,6 +23,7 @@ import torch
 from .backend import mitsuba
 
 BACKGROUND = 0.25  # grey behind the mesh, as in the authors' release
+CLIP_NEAR, CLIP_FAR = 0.1, 1000.0  # the release's perspective (utils.sample_view_obj)
 
 
 @dataclass(frozen=True)
@@ -35,6 +44,14 @@ class Camera:
         return [self.radius * ce * math.cos(self.azimuth), self.radius * ce * math.sin(self.azimuth),
                 self.radius * math.sin(self.elevation)]
 
+    @property
+    def frame(self) -> np.ndarray:
+        """(3, 3) rows: the camera's right, up and backward (towards the camera) in brush space."""
+        forward = -np.asarray(self.origin) / self.radius
+        right = np.cross(forward, [0.0, 0.0, 1.0])
+        right /= np.linalg.norm(right)
+        return np.stack([right, np.cross(right, forward), -forward])
+
 
 def sample_cameras(rng: np.random.Generator, count: int, elevation=(math.pi / 18, math.pi / 3),
                    radius: float = 2.8, fov: float = 45.0) -> list[Camera]:
@@ -45,21 +62,49 @@ def sample_cameras(rng: np.random.Generator, count: int, elevation=(math.pi / 18
     return [Camera(float(e), float(a), radius, fov) for e, a in zip(el, az)]
 
 
+def vertex_normals(vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
+    """(V, 3) unnormalised area-weighted vertex normals: the sum of the cross products
+    (v1 - v0) x (v2 - v0) of each vertex's faces (the release's ``compute_normal`` before it
+    normalises). faces: (F, 3) int64, counter-clockwise seen from the side the normal is on."""
+    v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
+    cross = torch.linalg.cross(v1 - v0, v2 - v0)
+    return torch.zeros_like(vertices).index_add(0, faces.ravel(), cross.repeat_interleave(3, dim=0))
+
+
+def release_normals(vertices: torch.Tensor, faces: torch.Tensor, camera: Camera) -> torch.Tensor:
+    """(V, 3) unit normals as the release's ``normal_render`` computes them from ``camera``.
+
+    It takes ``compute_normal`` of v_clip[..., :3] = (P mv v)_xyz. That map is linear plus a
+    shift, so a face's cross product becomes det(C) C^-T times its brush-space one, C = P_3 R
+    (P_3 = diag(1/t, -1/t, -(f+n)/(f-n)), t = tan(fov / 2), R the view rotation), and area weights
+    carry over. The release's faces wind clockwise seen from above (base_mesh/plane.obj through
+    its UV rasterisation), so its normals are the negated counter-clockwise ones; together
+    (-det C) C^-T ~ diag(-t, t, (f-n)/(f+n)) R.
+    """
+    t = math.tan(math.radians(camera.fov) / 2)
+    scale = np.diag([-t, t, (CLIP_FAR - CLIP_NEAR) / (CLIP_FAR + CLIP_NEAR)])
+    matrix = torch.as_tensor(scale @ camera.frame, dtype=vertices.dtype, device=vertices.device)
+    n = vertex_normals(vertices, faces) @ matrix.T
+    return n / n.norm(dim=1, keepdim=True).clamp_min(1e-20)
+
+
 class NormalRenderer:
     """Renders (N, R, R, 3) normal maps (n + 1) / 2 of a mesh with fixed ``faces``.
 
-    faces : (F, 3) uint32 triangles.  views: N cameras per call.  resolution: R pixels square.
-    Normals are world-space shading normals (the face normals of the mesh), +Z the brush normal.
+    faces : (F, 3) uint32 triangles, counter-clockwise seen from +Z (the brush normal).
+    views: N cameras per call.  resolution: R pixels square.  normal_space: see the module.
     """
 
     def __init__(self, faces: np.ndarray, vertex_count: int, resolution: int, views: int,
-                 fov: float = 45.0, device: str = "cpu"):
+                 fov: float = 45.0, device: str = "cpu", normal_space: str = "release"):
         mi = mitsuba(device)
         import drjit as dr
 
         self.mi, self.dr = mi, dr
-        self.resolution, self.views, self.fov = resolution, views, fov
-        mesh = mi.Mesh("grid", vertex_count, len(faces), has_vertex_normals=False, has_vertex_texcoords=False)
+        self.resolution, self.views, self.fov, self.normal_space = resolution, views, fov, normal_space
+        self.faces = torch.from_numpy(np.asarray(faces, np.int64))
+        smooth = normal_space != "world"  # shading normals interpolated from vertex normals
+        mesh = mi.Mesh("grid", vertex_count, len(faces), has_vertex_normals=smooth, has_vertex_texcoords=False)
         mesh_params = mi.traverse(mesh)
         mesh_params["faces"] = mi.UInt32(np.ascontiguousarray(faces, np.uint32).ravel())
         mesh_params.update()
@@ -76,9 +121,11 @@ class NormalRenderer:
         self._integrator, self._sensor = self.scene.integrator(), self.scene.sensors()[0]
 
         @dr.wrap(source="torch", target="drjit")
-        def render_drjit(vertices, seed):
+        def render_drjit(vertices, normals, seed):
             # A fresh Point3f built from the wrapped tensor keeps the AD link (SPEC section 4).
             self.params["mesh.vertex_positions"] = dr.ravel(mi.Point3f(vertices[:, 0], vertices[:, 1], vertices[:, 2]))
+            if normals is not None:  # set with the positions, so Mitsuba keeps them (no recompute)
+                self.params["mesh.vertex_normals"] = dr.ravel(mi.Normal3f(normals[:, 0], normals[:, 1], normals[:, 2]))
             self.params.update()
             # Plain AD through one render, not mi.render's custom op: that re-renders the
             # adjoint with other sample positions, so the gradient would not be the one of
@@ -110,7 +157,11 @@ class NormalRenderer:
             self.dr.set_thread_count(threads)
 
     def render(self, vertices: torch.Tensor, cameras: list[Camera], seed: int = 0) -> torch.Tensor:
-        """(N, R, R, 3) float32 in [0, 1] for vertices (V, 3); differentiable w.r.t. ``vertices``."""
+        """(N, R, R, 3) float32 in [0, 1] for vertices (V, 3); differentiable w.r.t. ``vertices``.
+
+        Mitsuba interpolates the vertex normals and normalises the result per pixel (the release
+        interpolates without normalising; between vertex normals 10 degrees apart the two differ
+        by 0.4% of the length)."""
         if len(cameras) != self.views:
             raise ValueError(f"cameras: expected {self.views}, got {len(cameras)}")
         for k, cam in enumerate(cameras):
@@ -118,6 +169,18 @@ class NormalRenderer:
                 raise ValueError(f"cameras[{k}].fov: expected {self.fov}, got {cam.fov}")
             self.params[f"sensor.view{k}.to_world"] = self.mi.Transform4f().look_at(
                 origin=cam.origin, target=[0, 0, 0], up=[0, 0, 1])
-        normals = self._render(vertices, seed)
+        faces = self.faces.to(vertices.device)
+        if self.normal_space == "release":
+            shading = release_normals(vertices, faces, cameras[0])  # the first view's, for all views
+        elif self.normal_space == "camera":
+            shading = vertex_normals(vertices, faces)
+            shading = shading / shading.norm(dim=1, keepdim=True).clamp_min(1e-20)
+        else:
+            shading = None
+        normals = self._render(vertices, shading, seed)
         hit = (normals.detach() != 0).any(dim=-1, keepdim=True)
+        if self.normal_space == "camera":  # brush space to each view's frame: a rotation per view
+            frames = torch.as_tensor(np.stack([cam.frame for cam in cameras]), dtype=normals.dtype,
+                                     device=normals.device)
+            normals = torch.einsum("nrcj,nij->nrci", normals, frames)
         return torch.where(hit, (normals + 1) / 2, torch.full_like(normals, BACKGROUND))
