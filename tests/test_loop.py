@@ -134,3 +134,19 @@ def test_most_recent_steps_skipped_stops_the_run():
     with pytest.raises(NonFiniteGradients, match=r"11 of the last 20 iterations .* non-finite"):
         opt.run(progress=False)
     assert opt.iteration == 3 + 11
+
+
+def test_the_kept_normal_maps_are_the_ones_the_loss_saw():
+    """Snapshot PNGs come from last_normals: in the default (release) space the flat grid shows
+    its first camera's clip-space colour, not world space's (0.5, 0.5, 1)."""
+    seen = []
+
+    def loss(step):
+        seen.append(step.normals.detach().clone())
+        return step.normals.sum()
+
+    opt = Optimisation(rest_positions(RES), RES, loss, OptimConfig(iterations=2), RenderConfig(resolution=16, views=2))
+    opt.step()
+    assert torch.equal(opt.last_normals, seen[0])
+    centre = opt.last_normals[:, 8, 8]
+    assert torch.allclose(centre[0], centre[1]) and not torch.allclose(centre[0], torch.tensor([0.5, 0.5, 1.0]))
