@@ -62,13 +62,17 @@ def sample_cameras(rng: np.random.Generator, count: int, elevation=(math.pi / 18
     return [Camera(float(e), float(a), radius, fov) for e, a in zip(el, az)]
 
 
-def vertex_normals(vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
-    """(V, 3) unnormalised area-weighted vertex normals: the sum of the cross products
-    (v1 - v0) x (v2 - v0) of each vertex's faces (the release's ``compute_normal`` before it
-    normalises). faces: (F, 3) int64, counter-clockwise seen from the side the normal is on."""
+def vertex_normals(vertices: torch.Tensor, faces: torch.Tensor, transform: np.ndarray | None = None) -> torch.Tensor:
+    """(V, 3) unit area-weighted vertex normals, the release's ``compute_normal``: each vertex's
+    sum of its faces' cross products (v1 - v0) x (v2 - v0), first multiplied by ``transform``
+    (3, 3) if given, then normalised. faces: (F, 3) int64, counter-clockwise seen from the side
+    the normal is on."""
     v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
     cross = torch.linalg.cross(v1 - v0, v2 - v0)
-    return torch.zeros_like(vertices).index_add(0, faces.ravel(), cross.repeat_interleave(3, dim=0))
+    n = torch.zeros_like(vertices).index_add(0, faces.ravel(), cross.repeat_interleave(3, dim=0))
+    if transform is not None:
+        n = n @ torch.as_tensor(transform, dtype=n.dtype, device=n.device).T
+    return n / n.norm(dim=1, keepdim=True).clamp_min(1e-20)
 
 
 def release_normals(vertices: torch.Tensor, faces: torch.Tensor, camera: Camera) -> torch.Tensor:
@@ -83,9 +87,7 @@ def release_normals(vertices: torch.Tensor, faces: torch.Tensor, camera: Camera)
     """
     t = math.tan(math.radians(camera.fov) / 2)
     scale = np.diag([-t, t, (CLIP_FAR - CLIP_NEAR) / (CLIP_FAR + CLIP_NEAR)])
-    matrix = torch.as_tensor(scale @ camera.frame, dtype=vertices.dtype, device=vertices.device)
-    n = vertex_normals(vertices, faces) @ matrix.T
-    return n / n.norm(dim=1, keepdim=True).clamp_min(1e-20)
+    return vertex_normals(vertices, faces, scale @ camera.frame)
 
 
 class NormalRenderer:
@@ -174,7 +176,6 @@ class NormalRenderer:
             shading = release_normals(vertices, faces, cameras[0])  # the first view's, for all views
         elif self.normal_space == "camera":
             shading = vertex_normals(vertices, faces)
-            shading = shading / shading.norm(dim=1, keepdim=True).clamp_min(1e-20)
         else:
             shading = None
         normals = self._render(vertices, shading, seed)
