@@ -1,6 +1,7 @@
 """``fit`` recovers a known VDM with an overhanging lateral displacement."""
 import numpy as np
 
+from vdm_mitsuba.cli import COMMAND_DEFAULTS
 from vdm_mitsuba.config import FitConfig, GridConfig, OptimConfig, RenderConfig, RunConfig
 from vdm_mitsuba.files import write_exr
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
@@ -28,9 +29,14 @@ def distance(vdm, target):
     return symmetric_surface_distance((vdm_to_vertices(vdm), faces), (vdm_to_vertices(target), faces), displaced, displaced)
 
 
-def fit(tmp_path, target, match, iterations, lr, resolution=32):
-    config = RunConfig(grid=GridConfig(resolution=resolution), render=RenderConfig(resolution=64, views=4),
-                       optim=OptimConfig(iterations=iterations, lr=lr), fit=FitConfig(str(target), match))
+LAM, NORMAL_SPACE = COMMAND_DEFAULTS["fit"]["optim"]["lam"], COMMAND_DEFAULTS["fit"]["render"]["normal_space"]
+
+
+def fit(tmp_path, target, match, iterations, lr, resolution=32, views=4):
+    """fit_brush at fit's own lambda and normal space, on small renders."""
+    config = RunConfig(grid=GridConfig(resolution=resolution),
+                       render=RenderConfig(resolution=64, views=views, normal_space=NORMAL_SPACE),
+                       optim=OptimConfig(iterations=iterations, lr=lr, lam=LAM), fit=FitConfig(str(target), match))
     return fit_brush(config, Outputs(tmp_path / f"fit_{match}.exr", progress=False))
 
 
@@ -60,7 +66,5 @@ def test_normal_maps_alone_pull_the_surface_to_the_target(tmp_path):
 def test_fit_on_a_mesh_uses_its_surface(tmp_path):
     target = leaning_bump(48)
     write_ply(tmp_path / "bump.ply", vdm_to_vertices(target), grid_faces(48))
-    config = RunConfig(grid=GridConfig(resolution=32), render=RenderConfig(resolution=64, views=2),
-                       optim=OptimConfig(iterations=300, lr=0.03), fit=FitConfig(str(tmp_path / "bump.ply"), "surface"))
-    fitted = fit_brush(config, Outputs(tmp_path / "fit.exr", progress=False))
+    fitted = fit(tmp_path, tmp_path / "bump.ply", "surface", iterations=300, lr=0.03, views=2)
     assert fitted["mean"] < 0.003 and fitted["max"] < 0.07, fitted

@@ -27,8 +27,10 @@ RUN_FIELDS = {
     "negative_prompt": ("guidance", "negative_prompt"), "precision": ("guidance", "precision"),
 }
 # fit converges in hundreds of steps on coarser renders, and compares its renders with the
-# target's, which brush-space face normals serve best; generate keeps the paper's settings.
-COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 1000, "lr": 0.03},
+# target's, which brush-space face normals serve best; lambda 7.5 on the cot a + cot b
+# Laplacian is the preconditioner it was tuned with (15 on half that scale: with 15, the
+# surface test's max distance grew from under 0.07 to 0.076). generate keeps the paper's.
+COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 1000, "lr": 0.03, "lam": 7.5},
                             "render": {"resolution": 256, "normal_space": "world"}},
                     "generate": {}}
 SNAPSHOT_EVERY = {"fit": 0, "generate": 500}
