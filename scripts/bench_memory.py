@@ -3,7 +3,7 @@
     python scripts/bench_memory.py [--iterations 1] [--json]
 
 Runs generate's loop and writing (jobs.run_and_write: 512 px grid, 4 views at 512 px, SE-SDS
-with CFG 100, fp32 as ``--precision auto`` gives on the CPU) over modules of Stable Diffusion
+with CFG 100, fp32, the default precision) over modules of Stable Diffusion
 2.1-base's size with random weights (bench_iteration.sd21_sized_sds; memory does not depend on
 the weights), each variant in a fresh process, and reports its peak resident memory:
 

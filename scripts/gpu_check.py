@@ -98,7 +98,7 @@ def tiny_check(device: str, iterations: int, folder: Path) -> dict:
                    capture_output=True)
     config = RunConfig(grid=GridConfig(resolution=64), render=RenderConfig(resolution=64, device=device),
                        optim=OptimConfig(iterations=iterations), guidance=GuidanceConfig("a horn", model=str(model)))
-    parts = load_components(str(model), device, model_dtype("auto", device))
+    parts = load_components(str(model), device, model_dtype(config.guidance.precision))
     return generate_timing(make_guidance("se-sds", parts, "a horn"), config, folder, "tiny")
 
 

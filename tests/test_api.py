@@ -142,10 +142,10 @@ def test_toml_round_trip_of_every_field_with_hard_prompts(tmp_path):
 
     hard = 'A "horn"++ \\of a\ndeer, ÿ 鹿 🦌\ttab'
     config = RunConfig(GridConfig(64, "spike", "text2vdm", "m a\\sk.png", 0.5),
-                       RenderConfig(128, 3, 40.0, 3.0, 5.0, 50.0, "cuda"),
+                       RenderConfig(128, 3, 40.0, 3.0, 5.0, 50.0, "cuda", "camera"),
                        OptimConfig(7, 0.01, 3.5, "combinatorial", 0.8, 10, 5.0, 3, 0.25),
                        FitConfig('t"arget.ply', "surface", 2.0, "bake"),
-                       GuidanceConfig(hard, "csd", "some\\model", 7.5, False, "bad\nthings", "bf16"))
+                       GuidanceConfig(hard, "csd", "some\\model", 7.5, False, "bad\nthings", "fp16"))
     for section in ("grid", "render", "optim", "fit", "guidance"):  # every field differs from its default
         part = getattr(config, section)
         assert all(getattr(part, f.name) != f.default for f in fields(part)), section

@@ -37,11 +37,11 @@ class Guide:
     components: object  # vdm_mitsuba.guidance.DiffusionComponents
     model: str
     device: str = "cpu"
-    precision: str = "auto"
+    precision: str = "fp32"
     guidance: str = "se-sds"
 
 
-def load_guide(model: str = DEFAULT_MODEL, *, device: str = "cpu", precision: str = "auto",
+def load_guide(model: str = DEFAULT_MODEL, *, device: str = "cpu", precision: str = "fp32",
                guidance: str = "se-sds") -> Guide:
     """Loads ``model`` (a hub id in the local cache, or a diffusers folder) for ``generate``.
 
@@ -59,7 +59,7 @@ def load_guide(model: str = DEFAULT_MODEL, *, device: str = "cpu", precision: st
     if device == "cpu" and precision == "fp16":
         raise InputError("--precision fp16: expected bf16 or fp32 on the CPU (fp16 is for --device cuda)")
     check_device(device)
-    components = load_components(str(model), device, model_dtype(precision, device))
+    components = load_components(str(model), device, model_dtype(precision))
     return Guide(components, str(model), device, precision, guidance)
 
 

@@ -25,7 +25,8 @@ class Brush:
              G = brush Y, B = the surface normal; row 0 the brush's +Y edge).
     config : the resolved settings of the run that made it (what OUT.toml holds), or None.
     path   : the EXR it was loaded from or saved to, or None.
-    info   : facts of the run: ``iteration``, for a fit its ``distance`` to the target, etc.
+    info   : facts of the run: ``iteration``, ``skipped_steps`` (non-finite gradients), for a fit
+             its ``distance`` to the target, etc.; ``skipped_steps`` is saved in the TOML's [result].
     """
 
     vdm: np.ndarray
@@ -65,8 +66,9 @@ class Brush:
         if path.suffix.lower() != ".exr":
             raise InputError(f"{path}: expected a file name ending in .exr")
         if self.config is not None:
+            result = {key: self.info[key] for key in ("skipped_steps",) if key in self.info}
             with atomic_path(path.with_suffix(".toml")) as tmp:
-                tmp.write_text(self.config.to_toml())
+                tmp.write_text(self.config.to_toml(result))
         else:
             path.with_suffix(".toml").unlink(missing_ok=True)
         write_exr(path, self.vdm, half=half)

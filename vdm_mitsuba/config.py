@@ -23,6 +23,12 @@ from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES, NEGATIVE_PROMPT, P
 from .vdm import MIN_RESOLUTION
 
 LAPLACIANS = ("cotangent", "combinatorial")
+# The normal maps' space (vdm_mitsuba.render): the release's first-view clip space, each view's
+# camera frame, or brush (world) space.
+NORMAL_SPACES = ("release", "camera", "world")
+# The normal maps' space (vdm_mitsuba.render): the release's first-view clip space, each view's
+# camera frame, or brush (world) space.
+NORMAL_SPACES = ("release", "camera", "world")
 
 
 def option(default, flag: str, help: str, choices: tuple = None, invert: bool = False):
@@ -66,9 +72,11 @@ class RenderConfig:
     views: int = option(4, "--views", "cameras per iteration")
     fov: float = 45.0  # degrees
     radius: float = 2.8  # brush radii from the centre
-    elevation_min: float = 0.0  # degrees
+    elevation_min: float = 10.0  # degrees; the release's sample_view_obj (the paper's text says 0)
     elevation_max: float = 60.0
     device: str = option("cpu", "--device", "cpu (Mitsuba llvm) or cuda (Mitsuba cuda)", ("cpu", "cuda"))
+    normal_space: str = option("release", "--normal-space", "normal maps: release (the authors' first-view clip "
+                               "space), camera (each view's) or world", NORMAL_SPACES)
 
     def __post_init__(self):
         _require(isinstance(self.resolution, int) and self.resolution >= MIN_RESOLUTION, "render_resolution",
@@ -81,6 +89,7 @@ class RenderConfig:
                  and 0 <= self.elevation_min <= self.elevation_max < 90, "elevation_min/elevation_max",
                  (self.elevation_min, self.elevation_max), "0 <= min <= max < 90 degrees")
         _require(self.device in ("cpu", "cuda"), "device", self.device, "'cpu' or 'cuda'")
+        _require(self.normal_space in NORMAL_SPACES, "normal_space", self.normal_space, " or ".join(NORMAL_SPACES))
 
     @property
     def elevation(self) -> tuple[float, float]:
@@ -162,8 +171,8 @@ class GuidanceConfig:
     use_template: bool = option(True, "--no-template", "use the prompt as given, without the authors' "
                                 "'a DSLR normal map of a ...' template", invert=True)
     negative_prompt: str = option(NEGATIVE_PROMPT, "--negative-prompt", "unconditional prompt")
-    precision: str = option("auto", "--precision", "UNet/VAE numbers: auto = fp16 on CUDA, fp32 on CPU; "
-                            "bf16 about halves CPU time", PRECISIONS)
+    precision: str = option("fp32", "--precision", "UNet/VAE numbers: fp32 (as the authors run), bf16 (about "
+                            "halves CPU time) or fp16 (CUDA)", PRECISIONS)
 
     def __post_init__(self):
         _require(isinstance(self.prompt, str) and bool(self.prompt.strip()), "prompt", self.prompt,
@@ -208,11 +217,14 @@ class RunConfig:
                 for section in mine for key, value in mine[section].items()
                 if theirs.get(section, {}).get(key) != value]
 
-    def to_toml(self) -> str:
-        return tomli_w.dumps(self.to_dict())
+    def to_toml(self, result: dict | None = None) -> str:
+        """The config as TOML; ``result`` (what the run reported, e.g. its skipped steps) goes in a
+        ``[result]`` table, which ``from_dict`` reads past."""
+        return tomli_w.dumps({**self.to_dict(), **({"result": result} if result else {})})
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "config") -> "RunConfig":
+        data = {name: values for name, values in data.items() if name != "result"}  # a record, not config
         unknown = set(data) - set(SECTIONS)
         if unknown:
             raise InputError(f"{source}: unknown section(s) {', '.join(sorted(unknown))}; expected {', '.join(SECTIONS)}")
@@ -242,8 +254,12 @@ class RunConfig:
 # --- run options: the fields of fit and generate that a flag or a keyword sets ---
 
 COMMAND_SECTIONS = {"generate": ("grid", "render", "optim", "guidance"), "fit": ("grid", "render", "optim", "fit")}
-# fit converges in hundreds of steps on coarser renders; generate keeps the paper's settings.
-COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 1000, "lr": 0.03}, "render": {"resolution": 256}},
+# fit converges in hundreds of steps on coarser renders, and compares its renders with the
+# target's, which brush-space face normals serve best; lambda 7.5 on the cot a + cot b
+# Laplacian is the preconditioner it was tuned with (15 on half that scale: with 15, the
+# surface test's max distance grew from under 0.07 to 0.076). generate keeps the paper's.
+COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 1000, "lr": 0.03, "lam": 7.5},
+                            "render": {"resolution": 256, "normal_space": "world"}},
                     "generate": {}}
 
 

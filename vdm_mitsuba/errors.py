@@ -8,6 +8,10 @@ class InputError(ValueError):
     """Bad user input (a file, a flag, a config field). The CLI prints it as one line."""
 
 
+class NonFiniteGradients(InputError):
+    """Most recent iterations had NaN or Inf gradients (usually fp16/bf16 overflow): the run stops."""
+
+
 class Interrupted(Exception):
     """The run stopped early on request (Ctrl-C, SIGTERM, or its callback); its checkpoint is saved
     when it had one. ``brush`` is the brush as it stood (a vdm_mitsuba.Brush)."""

@@ -107,7 +107,8 @@ class NormalMatch:
         # On the loop's device: dr.wrap picks the Dr.Jit backend from the tensor's device.
         device = "cuda" if render.device == "cuda" else "cpu"
         self.vertices = torch.from_numpy(np.asarray(vertices, np.float32)).to(device)
-        self.renderer = NormalRenderer(faces, len(vertices), render.resolution, render.views, render.fov, render.device)
+        self.renderer = NormalRenderer(faces, len(vertices), render.resolution, render.views, render.fov, render.device,
+                                       render.normal_space)
 
     def __call__(self, step: Step) -> torch.Tensor:
         target = self.renderer.render(self.vertices, step.cameras, seed=step.render_seed)

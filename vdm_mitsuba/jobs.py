@@ -23,7 +23,7 @@ from .files import atomic_path, check_output_path, write_exr, write_png
 from .grid import grid_faces, vdm_to_vertices
 from .initial import initial_vdm, load_mask
 from .loop import Optimisation
-from .sobolev import mesh_laplacian
+from .laplacian import mesh_laplacian
 
 # callback(iteration, loss, brush so far) -> False to stop the run (its checkpoint saved)
 Callback = Callable[[int, float, Brush], object]
@@ -142,11 +142,13 @@ def run_job(config: RunConfig, loss_term, outputs: Outputs, callback: Callback |
     if outputs.resume:
         load_checkpoint(outputs.checkpoint, run, config)
 
+    def brush_so_far() -> Brush:
+        return Brush(run.vdm(), config, info={"iteration": run.iteration, "skipped_steps": len(run.skipped)})
+
     def stop():
         if outputs.checkpoint is not None:
             save_checkpoint(outputs.checkpoint, run, config)
-        brush = Brush(run.vdm(), config, info={"iteration": run.iteration})
-        return Interrupted(run.iteration, outputs.checkpoint, brush)
+        return Interrupted(run.iteration, outputs.checkpoint, brush_so_far())
 
     with stop_requests() as requested:
         def on_step(run, loss):
@@ -157,7 +159,7 @@ def run_job(config: RunConfig, loss_term, outputs: Outputs, callback: Callback |
                     save_checkpoint(outputs.checkpoint, run, config)
             wanted = True
             if callback is not None:
-                wanted = callback(run.iteration, loss, Brush(run.vdm(), config, info={"iteration": run.iteration}))
+                wanted = callback(run.iteration, loss, brush_so_far())
             if (requested or wanted is False) and run.iteration < config.optim.iterations:
                 raise stop()
 
@@ -171,7 +173,7 @@ def run_job(config: RunConfig, loss_term, outputs: Outputs, callback: Callback |
             if run.iteration > 0 and outputs.checkpoint is not None:
                 save_checkpoint(outputs.checkpoint, run, config)  # a crash loses no finished iteration
             raise
-    brush = Brush(run.vdm(), config, info={"iteration": run.iteration})
+    brush = brush_so_far()
     if outputs.vdm is not None:
         brush.save(outputs.vdm, half=outputs.half)
     if outputs.checkpoint is not None:

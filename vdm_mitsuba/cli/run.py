@@ -55,7 +55,7 @@ class ProgressBar:
             from tqdm import tqdm
 
             self.bar = tqdm(total=brush.config.optim.iterations, initial=iteration - 1, unit="it", dynamic_ncols=True)
-        self.bar.set_postfix(loss=f"{loss:.4g}", refresh=False)
+        self.bar.set_postfix(loss=f"{loss:.4g}", skipped=brush.info.get("skipped_steps", 0), refresh=False)
         self.bar.update(1)
 
     def close(self):
