@@ -28,3 +28,20 @@ def test_distance_to_a_plane():
     v, f = rest_positions(4), grid_faces(4)
     points = np.array([[0.1, 0.2, 0.3], [0.0, 0.0, -0.5]])
     assert np.allclose(surface_distances(points, v, f), [0.3, 0.5])
+
+
+def test_glb_read_back_by_vtk_has_the_mesh_with_z_up_as_gltf_y_up(tmp_path):
+    import pyvista as pv
+
+    from vdm_mitsuba.grid import vdm_to_vertices
+    from vdm_mitsuba.initial import spike_vdm
+    from vdm_mitsuba.meshes import write_glb
+
+    vertices, faces = vdm_to_vertices(spike_vdm(16)), grid_faces(16)
+    write_glb(tmp_path / "b.glb", vertices, faces)
+    read = pv.read(str(tmp_path / "b.glb"))
+    mesh = read.combine().extract_surface(algorithm=None) if isinstance(read, pv.MultiBlock) else read
+    assert mesh.n_points == len(vertices) and mesh.n_cells == len(faces)
+    expected = np.stack([vertices[:, 0], vertices[:, 2], -vertices[:, 1]], axis=1)
+    assert np.allclose(np.asarray(mesh.points), expected, atol=1e-6)
+    assert np.array_equal(mesh.faces.reshape(-1, 4)[:, 1:], faces)

@@ -112,3 +112,40 @@ def symmetric_surface_distance(a: tuple, b: tuple, a_region: np.ndarray, b_regio
     if d.size == 0:
         return {"mean": 0.0, "max": 0.0, "count": 0}
     return {"mean": float(d.mean()), "max": float(d.max()), "count": int(d.size)}
+
+
+def write_glb(path, vertices: np.ndarray, faces: np.ndarray) -> Path:
+    """Writes a binary glTF 2.0 (GLB) atomically, for web viewers: positions, smooth normals and
+    triangles. Brush space (+Z the normal) becomes glTF's +Y up: (x, y, z) -> (x, z, -y)."""
+    import json
+    import struct
+
+    from .stamp import vertex_normals
+
+    if Path(path).suffix.lower() != ".glb":
+        raise InputError(f"{path}: expected a file name ending in .glb")
+    to_gltf = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], np.float32)  # (x, y, z) -> (x, z, -y)
+    positions = np.ascontiguousarray(np.asarray(vertices, np.float32) @ to_gltf.T)
+    normals = np.ascontiguousarray(vertex_normals(np.asarray(vertices), faces).astype(np.float32) @ to_gltf.T)
+    indices = np.ascontiguousarray(np.asarray(faces, np.uint32).ravel())
+    blobs = [positions.tobytes(), normals.tobytes(), indices.tobytes()]  # each a multiple of 4 bytes
+    offsets = np.cumsum([0] + [len(b) for b in blobs])
+    views = [{"buffer": 0, "byteOffset": int(offsets[k]), "byteLength": len(b)} for k, b in enumerate(blobs)]
+    accessors = [
+        {"bufferView": 0, "componentType": 5126, "count": len(positions), "type": "VEC3",
+         "min": positions.min(axis=0).tolist(), "max": positions.max(axis=0).tolist()},
+        {"bufferView": 1, "componentType": 5126, "count": len(normals), "type": "VEC3"},
+        {"bufferView": 2, "componentType": 5125, "count": len(indices), "type": "SCALAR"},
+    ]
+    document = {
+        "asset": {"version": "2.0", "generator": "vdm-mitsuba"}, "scene": 0, "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}], "buffers": [{"byteLength": int(offsets[-1])}], "bufferViews": views,
+        "accessors": accessors, "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1}, "indices": 2}]}],
+    }
+    text = json.dumps(document).encode()
+    text += b" " * (-len(text) % 4)  # chunks are 4-byte aligned; JSON pads with spaces
+    binary = b"".join(blobs)
+    chunks = struct.pack("<II", len(text), 0x4E4F534A) + text + struct.pack("<II", len(binary), 0x004E4942) + binary
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(struct.pack("<III", 0x46546C67, 2, 12 + len(chunks)) + chunks)
+    return Path(path)
