@@ -10,8 +10,9 @@ from ..errors import exit_status
 from .brush import BRUSH_COMMANDS, add_brush_commands
 from .evaluate import EVAL_COMMANDS, add_eval_command
 from .run import RUN_COMMANDS, add_run_commands
+from .studio import STUDIO_COMMANDS, add_studio_command
 
-COMMANDS = {**RUN_COMMANDS, **BRUSH_COMMANDS, **EVAL_COMMANDS}
+COMMANDS = {**RUN_COMMANDS, **BRUSH_COMMANDS, **EVAL_COMMANDS, **STUDIO_COMMANDS}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -20,6 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_run_commands(commands)
     add_brush_commands(commands)
     add_eval_command(commands)
+    add_studio_command(commands)
     return parser
 
 

@@ -156,18 +156,14 @@ def make_guidance(name: str, components: DiffusionComponents, prompt: str,
     if prediction != "epsilon":
         raise InputError(f"--model: expected an epsilon-prediction model such as "
                          f"{DEFAULT_MODEL}, got {prediction!r}")
-    prompts.check_prompt(prompt, "--prompt")
+    prompts.check_guidance_prompt(prompt, name, "--prompt")
     if prompts.has_weighting(negative_prompt):
         raise InputError(f"--negative-prompt {negative_prompt!r}: expected plain text, "
                          "the negative prompt is not weighted")
     tokenizer, text = components.tokenizer, prompts.apply_template(prompt, use_template)
     prompts.check_length(tokenizer, [negative_prompt], "--negative-prompt", negative_prompt, False)
     if name == "se-sds":
-        prompts.check_syntax(prompt, "--prompt")
         pieces = [fragment for fragment, _ in prompts.weighted_fragments(text)]
-    elif prompts.has_weighting(prompt):
-        raise InputError(f"--prompt {prompt!r}: weighting syntax (word+, (words)1.3) needs "
-                         f"--guidance se-sds, {name} takes plain text")
     else:
         pieces = [text]
     prompts.check_length(tokenizer, pieces, "--prompt", prompt, use_template)
