@@ -141,9 +141,8 @@ def test_page_paints_a_shape_and_mask_runs_and_the_cli_reproduces_it(server, bro
     page.on("response", lambda r: glb_times.append((time.monotonic(), r.url)) if r.url.endswith(".glb") else None)
     stroke(page, "shape", [(0.2, 0.2), (0.25, 0.25)])  # warm up: the viewer loads its shaders once
     page.wait_for_function("/height up to 0\\.[1-9]/.test(document.querySelector('#shape-info').innerText)")
-    page.wait_for_timeout(1000)
     page.click("#shape button[aria-label='Undo']")
-    page.wait_for_timeout(1000)
+    page.wait_for_function("document.querySelector('#shape-info').innerText.includes('height up to 0 radii')")
     stroke(page, "shape", [(0.35, 0.5), (0.5, 0.45), (0.65, 0.5)])
     drawn = time.monotonic()
     page.wait_for_function("/height up to 0\\.[1-9]/.test(document.querySelector('#shape-info').innerText)")
@@ -193,8 +192,8 @@ def test_page_paints_a_shape_and_mask_runs_and_the_cli_reproduces_it(server, bro
     download.value.save_as(downloaded)
 
     config = (folder / "brush.toml").read_text()
-    assert f'init = "{folder / "init.exr"}"' in config and f'mask = "{folder / "mask.png"}"' in config
-    assert "mask_ratio = 0.5" in config and 'prompt = "A horn++ of a deer"' in config
+    assert f'init = "{folder / "init.exr"}"' in config and f'mask = "{folder / "mask.png"}"' in config, config
+    assert "mask_ratio = 0.5" in config and 'prompt = "A horn++ of a deer"' in config, config
     init = read_exr(folder / "init.exr")
     assert init[..., 2].max() > 0.2 and np.abs(init[..., 0]).max() > 0.1  # the stroke, leaned towards +X
     assert np.allclose(init[..., 0], 0.6 * init[..., 2], atol=1e-6)
@@ -216,10 +215,10 @@ def test_page_paints_a_shape_and_mask_runs_and_the_cli_reproduces_it(server, bro
     with page.expect_download() as download:
         page.click("#library-3dcoat")
     download.value.save_as(tmp_path / "3dcoat.exr")
-    assert read_exr(tmp_path / "3dcoat.exr").shape == (16, 16, 3)
+    assert read_exr(tmp_path / "3dcoat.exr").shape == (128, 128, 3)  # resampled to the smallest size tools take
     shot(page, "studio_library")
     page.click("#library-use")
-    page.wait_for_function(f"document.querySelector('#preset').innerText.includes({json.dumps(folder.name)})")
+    page.wait_for_function(f"document.querySelector('#preset input').value.includes({json.dumps(folder.name)})")
     page.close()
 
 

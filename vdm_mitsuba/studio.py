@@ -421,7 +421,8 @@ class Studio:
             run = self.runs.runs[run_id]
             coat_path = run.folder / "brush_3dcoat.exr"
             if not coat_path.is_file():
-                Brush.load(run.vdm).export(coat_path, axes="3dcoat")
+                brush = Brush.load(run.vdm)  # sculpting tools take powers of two from 128 to 2048
+                brush.export(coat_path, min(2048, max(128, 1 << (brush.resolution - 1).bit_length())), axes="3dcoat")
             return (self.view_of(run, run.vdm), (run.folder / "brush.toml").read_text(),
                     gr.DownloadButton(value=str(run.vdm), visible=True),
                     gr.DownloadButton(value=str(coat_path), visible=True), None)
@@ -437,7 +438,7 @@ class Studio:
             return Brush.load(self.runs.runs[run_id].vdm).evaluate()
 
         gallery.select(select, None, chosen, queue=False)
-        chosen.change(details, chosen, [view, settings, exr, coat, figures])
+        chosen.change(_errors_to_page(details), chosen, [view, settings, exr, coat, figures])
         use.click(_errors_to_page(use_brush), chosen, [shape_inputs[5], tabs], api_visibility="private")
         evaluate.click(_errors_to_page(evaluate_brush), chosen, figures, api_visibility="private")
         return {"gallery": gallery, "chosen": chosen}
