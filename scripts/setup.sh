@@ -2,6 +2,7 @@
 # Sets up vdm-mitsuba on a fresh Debian/Ubuntu machine; safe to run again (it only adds what is missing).
 #  - libLLVM 16+ for Dr.Jit's llvm backend (Debian 12's default LLVM 15 aborts Dr.Jit 1.5)
 #  - Mesa's EGL and software GL for VTK's off-screen previews on a machine without a display
+#  - Chromium for the studio's browser tests (Playwright drives Debian's)
 #  - .venv at the repository root with the package and its test extras
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,6 +36,14 @@ if [ "$(uname -s)" = Linux ] && ! have_gl; then
   SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
   $SUDO apt-get update -qq
   $SUDO apt-get install -y -qq libgl1 libopengl0 >/dev/null
+fi
+
+# The studio's browser tests drive a real Chromium through Playwright, which cannot download its own here
+if [ "$(uname -s)" = Linux ] && ! command -v chromium >/dev/null; then
+  echo "setup: installing chromium (browser tests of vdm-mitsuba studio)"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq chromium >/dev/null
 fi
 
 PYTHON="${PYTHON:-python3.11}"
