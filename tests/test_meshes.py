@@ -58,3 +58,20 @@ def test_uvs_round_trip_and_plain_files_have_none(tmp_path, suffix):
     back_v, back_f, back_uv = read_mesh_uvs(tmp_path / f"with{suffix}")
     assert np.allclose(back_v[back_f], v[f]) and np.allclose(back_uv[back_f], uv[f])
     assert read_mesh_uvs(tmp_path / f"plain{suffix}")[2] is None
+
+
+def test_glb_read_back_by_vtk_has_the_mesh_with_z_up_as_gltf_y_up(tmp_path):
+    import pyvista as pv
+
+    from vdm_mitsuba.grid import vdm_to_vertices
+    from vdm_mitsuba.initial import spike_vdm
+    from vdm_mitsuba.meshes import write_glb
+
+    vertices, faces = vdm_to_vertices(spike_vdm(16)), grid_faces(16)
+    write_glb(tmp_path / "b.glb", vertices, faces)
+    read = pv.read(str(tmp_path / "b.glb"))
+    mesh = read.combine().extract_surface(algorithm=None) if isinstance(read, pv.MultiBlock) else read
+    assert mesh.n_points == len(vertices) and mesh.n_cells == len(faces)
+    expected = np.stack([vertices[:, 0], vertices[:, 2], -vertices[:, 1]], axis=1)
+    assert np.allclose(np.asarray(mesh.points), expected, atol=1e-6)
+    assert np.array_equal(mesh.faces.reshape(-1, 4)[:, 1:], faces)
