@@ -7,17 +7,19 @@ import argparse
 import sys
 
 from ..errors import exit_status
+from .batch import BATCH_COMMANDS, add_batch_command
 from .brush import BRUSH_COMMANDS, add_brush_commands
 from .evaluate import EVAL_COMMANDS, add_eval_command
 from .run import RUN_COMMANDS, add_run_commands
 
-COMMANDS = {**RUN_COMMANDS, **BRUSH_COMMANDS, **EVAL_COMMANDS}
+COMMANDS = {**RUN_COMMANDS, **BATCH_COMMANDS, **BRUSH_COMMANDS, **EVAL_COMMANDS}
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vdm-mitsuba", description="Vector displacement map (VDM) sculpting brushes.")
     commands = parser.add_subparsers(dest="command", required=True)
     add_run_commands(commands)
+    add_batch_command(commands)
     add_brush_commands(commands)
     add_eval_command(commands)
     return parser
@@ -25,8 +27,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    return exit_status(f"vdm-mitsuba {args.command}", lambda: COMMANDS[args.command](args),
-                       "rerun the same command with --resume to continue", "no output was written")
+    to_continue = ("rerun the same command to continue (finished brushes are kept)" if args.command == "batch"
+                   else "rerun the same command with --resume to continue")
+    return exit_status(f"vdm-mitsuba {args.command}", lambda: COMMANDS[args.command](args), to_continue,
+                       "no output was written")
 
 
 if __name__ == "__main__":

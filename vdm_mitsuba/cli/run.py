@@ -8,9 +8,9 @@ from ..config import run_options
 from .args import TYPES, integer
 
 
-def _add_run_options(parser, command: str):
-    """The run options of ``command`` as flags; unset flags stay absent so a config file can fill them."""
-    parser.add_argument("--out", required=True, type=Path, help="output VDM EXR; its config is written beside it (.toml)")
+def add_run_settings(parser, command: str):
+    """--config, the run options of ``command`` as flags (unset flags stay absent so a config file
+    can fill them), --half, --snapshot-every and --quiet."""
     parser.add_argument("--config", type=Path, help="TOML file with run settings (flags given here win)")
     for option in run_options(command):
         if option.invert:
@@ -24,8 +24,13 @@ def _add_run_options(parser, command: str):
     parser.add_argument("--snapshot-every", type=integer, default=SNAPSHOT_EVERY[command],
                         help=f"write OUT_snapshots/ and a checkpoint every K iterations, 0 for never "
                              f"(default {SNAPSHOT_EVERY[command]})")
-    parser.add_argument("--resume", action="store_true", help="continue from OUT.checkpoint.npz")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _add_run_options(parser, command: str):
+    parser.add_argument("--out", required=True, type=Path, help="output VDM EXR; its config is written beside it (.toml)")
+    add_run_settings(parser, command)
+    parser.add_argument("--resume", action="store_true", help="continue from OUT.checkpoint.npz")
 
 
 def add_run_commands(commands) -> None:
@@ -62,11 +67,16 @@ class ProgressBar:
             self.bar.close()
 
 
-def _api_arguments(args, command: str) -> dict:
+def run_settings(args, command: str) -> dict:
+    """The API keywords of what ``add_run_settings`` read: config, half, snapshot_every and the
+    run options given."""
     keywords = {option.keyword for option in run_options(command)}
     given = {key: value for key, value in vars(args).items() if key in keywords}
-    return {"config": args.config, "out": args.out, "half": args.half, "snapshot_every": args.snapshot_every,
-            "resume": args.resume, **given}
+    return {"config": args.config, "half": args.half, "snapshot_every": args.snapshot_every, **given}
+
+
+def _api_arguments(args, command: str) -> dict:
+    return {"out": args.out, "resume": args.resume, **run_settings(args, command)}
 
 
 def run_generate(args) -> int:

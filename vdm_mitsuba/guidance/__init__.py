@@ -15,11 +15,11 @@ os.environ.setdefault("HF_HUB_DISABLE_PROGRESS_BARS", "1")
 
 from .models import DEFAULT_MODEL, DiffusionComponents, load_components, model_dtype
 from ..config import NEGATIVE_PROMPT, TEMPLATE
-from .sds import (CSD, MAX_CFG_SCALE, SDS, ScoreDistillation, distillation_loss,
+from .sds import (CSD, MAX_CFG_SCALE, SDS, ScoreDistillation, check_inputs, distillation_loss,
                   make_guidance, sample_timestep, timestep_bounds)
 from .tiny import tiny_components
 
 __all__ = ["CSD", "DEFAULT_MODEL", "DiffusionComponents", "MAX_CFG_SCALE",
-           "NEGATIVE_PROMPT", "SDS", "ScoreDistillation", "TEMPLATE", "distillation_loss",
+           "NEGATIVE_PROMPT", "SDS", "ScoreDistillation", "TEMPLATE", "check_inputs", "distillation_loss",
            "load_components", "make_guidance", "model_dtype", "sample_timestep", "tiny_components",
            "timestep_bounds"]

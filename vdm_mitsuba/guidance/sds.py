@@ -138,6 +138,24 @@ class CSD(ScoreDistillation):
         return self.cfg_scale * (eps_text - eps_ref)
 
 
+def check_inputs(name: str, prompt: str, cfg_scale: float = 100.0, negative_prompt: str = NEGATIVE_PROMPT) -> None:
+    """The checks of ``make_guidance`` that need no model (a batch makes them for every prompt
+    before its first brush): the guidance name, the scale, the prompt and its weighting syntax."""
+    if name not in GUIDANCE_NAMES:
+        raise InputError(f"--guidance {name!r}: expected one of {', '.join(GUIDANCE_NAMES)}")
+    if not (isinstance(cfg_scale, (int, float)) and 0 < cfg_scale <= MAX_CFG_SCALE):
+        raise InputError(f"--cfg-scale {cfg_scale!r}: expected a number in (0, {MAX_CFG_SCALE:g}]")
+    prompts.check_prompt(prompt, "--prompt")
+    if prompts.has_weighting(negative_prompt):
+        raise InputError(f"--negative-prompt {negative_prompt!r}: expected plain text, "
+                         "the negative prompt is not weighted")
+    if name == "se-sds":
+        prompts.check_syntax(prompt, "--prompt")
+    elif prompts.has_weighting(prompt):
+        raise InputError(f"--prompt {prompt!r}: weighting syntax (word+, (words)1.3) needs "
+                         f"--guidance se-sds, {name} takes plain text")
+
+
 def make_guidance(name: str, components: DiffusionComponents, prompt: str,
                   cfg_scale: float = 100.0, use_template: bool = True,
                   negative_prompt: str = NEGATIVE_PROMPT) -> ScoreDistillation:
@@ -148,26 +166,15 @@ def make_guidance(name: str, components: DiffusionComponents, prompt: str,
     ``prompt`` carries weighting syntax only for se-sds; the plain guidances refuse it.
     ``cfg_scale`` in (0, MAX_CFG_SCALE]; it runs on the components' device and dtype.
     """
-    if name not in GUIDANCE_NAMES:
-        raise InputError(f"--guidance {name!r}: expected one of {', '.join(GUIDANCE_NAMES)}")
-    if not (isinstance(cfg_scale, (int, float)) and 0 < cfg_scale <= MAX_CFG_SCALE):
-        raise InputError(f"--cfg-scale {cfg_scale!r}: expected a number in (0, {MAX_CFG_SCALE:g}]")
+    check_inputs(name, prompt, cfg_scale, negative_prompt)
     prediction = components.scheduler.config.prediction_type
     if prediction != "epsilon":
         raise InputError(f"--model: expected an epsilon-prediction model such as "
                          f"{DEFAULT_MODEL}, got {prediction!r}")
-    prompts.check_prompt(prompt, "--prompt")
-    if prompts.has_weighting(negative_prompt):
-        raise InputError(f"--negative-prompt {negative_prompt!r}: expected plain text, "
-                         "the negative prompt is not weighted")
     tokenizer, text = components.tokenizer, prompts.apply_template(prompt, use_template)
     prompts.check_length(tokenizer, [negative_prompt], "--negative-prompt", negative_prompt, False)
     if name == "se-sds":
-        prompts.check_syntax(prompt, "--prompt")
         pieces = [fragment for fragment, _ in prompts.weighted_fragments(text)]
-    elif prompts.has_weighting(prompt):
-        raise InputError(f"--prompt {prompt!r}: weighting syntax (word+, (words)1.3) needs "
-                         f"--guidance se-sds, {name} takes plain text")
     else:
         pieces = [text]
     prompts.check_length(tokenizer, pieces, "--prompt", prompt, use_template)
