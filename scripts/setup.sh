@@ -2,7 +2,7 @@
 # Sets up vdm-mitsuba on a fresh Debian/Ubuntu machine; safe to run again (it only adds what is missing).
 #  - libLLVM 16+ for Dr.Jit's llvm backend (Debian 12's default LLVM 15 aborts Dr.Jit 1.5)
 #  - Mesa's EGL and software GL for VTK's off-screen previews on a machine without a display
-#  - .venv at the repository root with the package and its test extras
+#  - .venv at the repository root with the package, its test extras and Ray (batch --ray)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -43,11 +43,11 @@ if [ ! -x .venv/bin/python ]; then
   echo "setup: creating .venv with $("$PYTHON" --version)"
   "$PYTHON" -m venv .venv
 fi
-if ! .venv/bin/python -c "import vdm_mitsuba, pytest, cholespy" 2>/dev/null \
+if ! .venv/bin/python -c "import vdm_mitsuba, pytest, cholespy, ray" 2>/dev/null \
    || [ pyproject.toml -nt .venv/.installed ]; then
   echo "setup: installing vdm-mitsuba and its dependencies into .venv"
   .venv/bin/python -m pip install -q --upgrade pip
-  .venv/bin/python -m pip install -q -e ".[test]"
+  .venv/bin/python -m pip install -q -e ".[test,ray]"
   touch .venv/.installed
 fi
 echo "setup: ready (.venv/bin/vdm-mitsuba)"

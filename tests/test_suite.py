@@ -28,15 +28,14 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def test_the_default_list_is_the_papers_forty_with_their_base_meshes():
-    entries = suite.read_prompts(suite.PROMPTS)
+    entries, categories = suite.read_prompts(suite.PROMPTS)
     assert len(entries) == 40 and len({e.name for e in entries}) == 40
-    assert Counter(e.category for e in entries) == {"surface": 20, "a": 7, "b": 3, "c": 1, "d": 6, "e": 2, "f": 1}
+    assert Counter(categories) == {"surface": 20, "a": 7, "b": 3, "c": 1, "d": 6, "e": 2, "f": 1}
     assert entries[0].prompt == "A blanket surface with many flowers" and entries[31].prompt == "A horn of a dragon"
     assert entries[31].name == "32_a_horn_of_a_dragon"
-    args = suite.parse_args([])
-    for entry in entries:  # every base mesh and mask loads
-        grid = suite.run_config(entry, args).grid
-        if entry.category == "surface":  # zero start, no mask, as the paper's comparison
+    for entry, category in zip(entries, categories):  # every base mesh and mask loads
+        grid = RunConfig.from_dict({"guidance": {"prompt": entry.prompt}, "grid": entry.overrides}).grid
+        if category == "surface":  # zero start, no mask, as the paper's comparison
             assert (grid.init, grid.mask) == ("zero", "")
         else:  # the category's shape, its mask held all the way
             assert grid.mask_ratio == 1.0 and load_mask(grid.mask, 16).max() == 1.0
@@ -54,14 +53,15 @@ def test_an_interrupted_suite_keeps_finished_brushes_and_completes_on_rerun(tmp_
     run = subprocess.Popen([sys.executable, str(SCRIPT), *args], cwd=REPO, stderr=subprocess.PIPE, text=True,
                            env=dict(os.environ, OMP_NUM_THREADS="1"))
     deadline = time.time() + 120
-    while not (out / "results.json").exists() and time.time() < deadline:
+    while not (out / "brushes" / "results.json").exists() and time.time() < deadline:  # the batch's table
         time.sleep(0.05)
     run.send_signal(signal.SIGTERM)
     _, err = run.communicate(timeout=120)
     assert run.returncode in (130, -signal.SIGTERM), err  # stopped mid-way, by its handler or by the signal
     first = out / "brushes" / "01_a_brick_wall_surface_with_neat_brick.exr"
-    kept = [row["name"] for row in results(out)]
+    kept = [row["brush"] for row in json.loads((out / "brushes" / "results.json").read_text())["brushes"]]
     assert kept[0] == first.stem and len(kept) < 3 and first.with_suffix(".toml").is_file()
+    assert not (out / "results.json").exists()  # the suite's table comes once every brush is made
     stamp = first.stat().st_mtime_ns
 
     assert suite.main(args) == 0
@@ -92,7 +92,7 @@ def test_bad_prompt_lists_are_one_line_and_write_nothing(tmp_path, capsys, text,
         prompts.write_text(text)
     assert suite.main(["--prompts", str(prompts), "--model", "nobody/none", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "--prompts" in err and all(w in err for w in words), err
+    assert len(err.splitlines()) == 1 and prompts.name in err and all(w in err for w in words), err
     assert not (tmp_path / "out").exists()
 
 

@@ -28,6 +28,7 @@ a task whose worker dies is retried and continues from the brush's last checkpoi
 must be a folder every node reads and writes at the same path.
 """
 import contextlib
+import importlib.util
 import json
 import os
 import re
@@ -116,9 +117,8 @@ def _typed(value: str, option, where: str):
         raise InputError(f"{where}: {option.keyword}={value!r}: expected {'an integer' if kind is int else 'a number'}") from None
 
 
-def read_prompts(path) -> list[Entry]:
-    """The entries of a prompt file (module docstring); an unreadable or empty file, an empty
-    line, a repeated line or a bad override is an InputError naming the line."""
+def read_lines(path) -> list[str]:
+    """The lines of text file ``path``; an unreadable or empty file is an InputError."""
     path = Path(path)
     try:
         lines = path.read_text(encoding="utf-8").splitlines()
@@ -126,6 +126,12 @@ def read_prompts(path) -> list[Entry]:
         raise InputError(f"{path}: expected a readable UTF-8 text file, one prompt a line ({err})") from None
     if not lines:
         raise InputError(f"{path}: expected one prompt a line, the file is empty")
+    return lines
+
+
+def parse_prompts(lines: list[str], path: Path) -> list[Entry]:
+    """The entries of prompt-file lines (module docstring) read from ``path``: an empty line, a
+    repeated line or a bad override is an InputError naming the line."""
     parsed, seen = [], {}
     for number, line in enumerate(lines, 1):
         where = f"{path} line {number}"
@@ -134,7 +140,7 @@ def read_prompts(path) -> list[Entry]:
         if not prompt:
             raise InputError(f"{where} is {'empty' if not line.strip() else 'an override without a prompt'}; "
                              "expected one prompt on every line")
-        overrides = parse_overrides(rest, where, path.parent) if bar else {}
+        overrides = parse_overrides(rest, where, Path(path).parent) if bar else {}
         key = (prompt.lower(), tuple(sorted(overrides.items())))
         if key in seen:
             raise InputError(f"{where} repeats line {seen[key]} ({prompt!r})")
@@ -142,6 +148,11 @@ def read_prompts(path) -> list[Entry]:
         parsed.append((prompt, where, overrides))
     names = unique_names([slug(prompt) for prompt, _, _ in parsed])
     return [Entry(prompt, name, where, overrides) for (prompt, where, overrides), name in zip(parsed, names)]
+
+
+def read_prompts(path) -> list[Entry]:
+    """The entries of prompt file ``path`` (module docstring)."""
+    return parse_prompts(read_lines(path), Path(path))
 
 
 def entry_configs(entries: list[Entry], config=None, **options) -> list[RunConfig]:
@@ -260,6 +271,8 @@ def ray_session(address: str):
     to do anything."""
     import logging
 
+    if importlib.util.find_spec("ray") is None:
+        raise InputError("--ray: Ray is not installed here; pip install 'vdm-mitsuba[ray]' (scripts/setup.sh does)")
     if address != "auto":
         host, colon, port = address.rpartition(":")
         if not colon or not host or not port.isdigit():
