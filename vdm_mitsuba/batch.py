@@ -339,11 +339,21 @@ def run_batch(entries: list[Entry], out, *, ray: str | None = None, library=None
     if repeated:
         raise InputError(f"two brushes would both be named {repeated[0]!r}")
     if library is not None:
-        library = check_output_path(library)
+        library = Path(library)
+        if library.parent.resolve() != folder:  # DIR itself is made below
+            check_output_path(library)
         if library.suffix != ".blend":
             raise InputError(f"--library {library}: expected a file name ending in .blend")
     options = {key: absolute(key, value, Path.cwd()) for key, value in options.items()}
     configs = entry_configs(entries, config, **options)
+    if library is not None:  # the library holds brushes at the sizes Blender's baker writes
+        from .export import check_export_resolution
+
+        for entry, run in zip(entries, configs):
+            try:
+                check_export_resolution(run.grid.resolution)
+            except InputError as err:
+                raise InputError(f"--library: {entry.where or entry.name}: {err}") from None
     exrs = [folder / f"{entry.name}.exr" for entry in entries]
     results = Results(folder, entries) if folder.is_dir() else None
     pending = [k for k, exr in enumerate(exrs) if not is_finished(exr)]
@@ -386,8 +396,9 @@ def run_batch(entries: list[Entry], out, *, ray: str | None = None, library=None
     if library is not None:
         from .blender import write_library
 
-        write_library(exrs, library)
-        report(f"wrote {library}")
+        written = write_library(exrs, library)
+        report(f"wrote {written.path} ({len(written.brushes)} brushes); in Blender add {written.path.parent.resolve()} "
+               "in Preferences > File Paths > Asset Libraries")
     return [results.rows[entry.name] for entry in entries]
 
 
