@@ -93,6 +93,17 @@ def test_a_local_batch_stopped_mid_brush_keeps_the_finished_one_and_resumes_the_
         assert_like_generate(tmp_path, exr)
 
 
+def test_a_worker_loads_each_model_once(tiny_model, monkeypatch):
+    from vdm_mitsuba import batch
+
+    monkeypatch.setattr(batch, "_GUIDES", {})  # a fresh worker process's cache
+    config = RunConfig.from_dict({"guidance": {"prompt": "a horn", "model": str(tiny_model)}})
+    other = RunConfig.from_dict({"guidance": {"prompt": "a scale", "model": str(tiny_model), "precision": "bf16"}})
+    guide = batch._worker_guide(config)
+    assert batch._worker_guide(RunConfig.from_dict({"guidance": {"prompt": "a scale", "model": str(tiny_model)}})) is guide
+    assert batch._worker_guide(other) is not guide and batch._worker_guide(other).precision == "bf16"
+
+
 @pytest.fixture
 def ray_cluster(tmp_path):
     """A real Ray head on 127.0.0.1 with 2 CPUs on free ports, stopped (it and its workers) at the end.

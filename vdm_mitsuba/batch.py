@@ -1,7 +1,7 @@
 """Many brushes from a list of prompts: one after another here, or one Ray task per brush.
 
-    entries = vm.batch.read_prompts("prompts.txt")
-    rows = vm.batch.run_batch(entries, "out/horns", iterations=2000, device="cuda", ray="10.0.0.5:6379")
+    from vdm_mitsuba.batch import read_prompts, run_batch
+    rows = run_batch(read_prompts("prompts.txt"), "out/horns", iterations=2000, device="cuda", ray="10.0.0.5:6379")
 
 A prompt file holds one prompt a line; a line may end in ``|`` and overrides for that prompt
 alone, ``keyword=value`` pairs with the keywords of ``vm.generate`` (shell quoting for spaces):
