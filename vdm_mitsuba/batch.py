@@ -41,7 +41,7 @@ from typing import Callable
 
 from .config import RunConfig, resolve_config, run_options
 from .errors import InputError
-from .files import atomic_path, check_output_path
+from .files import check_output_path
 
 SNAPSHOT_EVERY = 500  # iterations between checkpoints (and snapshots), as for generate
 RETRIES = 3  # times a brush whose worker died is started again (from its checkpoint)
@@ -190,7 +190,7 @@ class Results:
     atomically as each one is added; rows of a table already there are kept."""
 
     def __init__(self, folder: Path, entries: list[Entry]):
-        self.json, self.md = folder / "results.json", folder / "results.md"
+        self.json = folder / "results.json"
         self.order = {entry.name: k for k, entry in enumerate(entries)}
         self.rows = {}
         if self.json.is_file():
