@@ -46,7 +46,8 @@ def start_ray(work: Path, env: dict) -> tuple[subprocess.Popen, str]:
     head = subprocess.Popen([str(Path(sys.executable).with_name("ray")), "start", "--head", "--block", "--port", str(port),
                              "--node-ip-address", "127.0.0.1", "--num-cpus", "1", "--ray-client-server-port",
                              str(free_port()), "--dashboard-port", str(free_port()), "--include-dashboard=false",
-                             "--disable-usage-stats"], stdout=open(log, "w"), stderr=subprocess.STDOUT, env=env)
+                             "--disable-usage-stats"], stdout=open(log, "w"), stderr=subprocess.STDOUT,
+                            env=dict(env, RAY_AUTH_MODE="disabled"))
     while "block forever" not in log.read_text():
         if head.poll() is not None:
             raise SystemExit(f"ray start failed:\n{log.read_text()}")

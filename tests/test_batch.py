@@ -110,6 +110,8 @@ def ray_cluster(tmp_path):
 
     ``ray start --block`` keeps the cluster's processes under one process that stops them all on
     SIGTERM, so this cluster ends without ``ray stop`` ending other Ray clusters on the machine.
+    Token authentication is off (RAY_AUTH_MODE=disabled) whatever ~/.ray/auth_token holds: the cluster
+    is this test's alone, on loopback.
     """
     port = free_port()
     log = open(tmp_path / "ray_start.log", "w")
@@ -118,7 +120,7 @@ def ray_cluster(tmp_path):
                              "--ray-client-server-port", str(free_port()), "--dashboard-port", str(free_port()),
                              "--include-dashboard=false", "--disable-usage-stats"],
                             stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-                            env=dict(os.environ, RAY_USAGE_STATS_ENABLED="0"))
+                            env=dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="disabled"))
     try:
         deadline = time.time() + 60
         while "block forever" not in (tmp_path / "ray_start.log").read_text():
@@ -162,7 +164,9 @@ def test_a_ray_batch_survives_a_killed_worker_and_matches_generate(tmp_path, tin
                 reached = max(seen[0], (read_progress(out / f"{entry.name}.progress") or seen)[0])
                 break
         time.sleep(0.01)
-    assert victim is not None, "no worker was caught mid-brush"
+    if victim is None:
+        batch.kill()
+        pytest.fail(f"no worker was caught mid-brush; the batch said: {batch.communicate()[1][-3000:]}")
     checkpoint = out / f"{victim.name}.checkpoint.npz"
     with np.load(checkpoint) as saved:
         resumed_from = int(saved["iteration"])

@@ -288,7 +288,11 @@ def ray_session(address: str):
         ray.init(address="local", num_cpus=os.cpu_count(), include_dashboard=False, logging_level=logging.WARNING,
                  log_to_driver=False, configure_logging=False)
     else:
-        ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False, configure_logging=False)
+        try:
+            ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False, configure_logging=False)
+        except (ConnectionError, ray.exceptions.AuthenticationError) as err:  # a port that is not a Ray head, a token
+            raise InputError(f"--ray {address}: could not join the Ray cluster there "
+                             f"({str(err).splitlines()[0]})") from None
     try:
         yield ray
     finally:
