@@ -77,7 +77,7 @@ def main() -> None:
                     "--render-res", "64", "--views", "2", "--quiet"]
         exrs = [str(work / f"g{k}.exr") for k in range(len(prompts))]
         times = {"generate": sum(timed(cli + ["generate", p, "--out", exr, *settings], work, env)
-                                 for p, exr in zip(prompts, exrs))}
+                                 for p, exr in zip(prompts, exrs, strict=True))}
         times["by hand"] = times["generate"] + sum(
             timed(cli + ["preview", exr, "--out", exr.replace(".exr", ".png")], work, env) for exr in exrs)
         times["by hand"] += timed(cli + ["eval", *exrs, "--no-clip", "--out", "report"], work, env)

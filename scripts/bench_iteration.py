@@ -27,9 +27,9 @@ import torch
 from vdm_mitsuba.config import OptimConfig, RenderConfig
 from vdm_mitsuba.grid import border_mask, grid_faces, rest_positions, vdm_to_vertices
 from vdm_mitsuba.initial import spike_vdm
+from vdm_mitsuba.laplacian import mesh_laplacian
 from vdm_mitsuba.loop import Optimisation
 from vdm_mitsuba.render import sample_cameras
-from vdm_mitsuba.laplacian import mesh_laplacian
 from vdm_mitsuba.sobolev import sobolev_solver
 
 

@@ -119,7 +119,7 @@ def run(args) -> int:
     finally:
         bars.close()
     rows, tiles = [], []
-    for k, (entry, category, row) in enumerate(zip(entries, categories, made), 1):
+    for k, (entry, category, row) in enumerate(zip(entries, categories, made, strict=True), 1):
         exr = args.out / "brushes" / f"{entry.name}.exr"
         rows.append({**row, "name": entry.name, "index": k, "category": category,
                      **score(exr, entry.prompt, clip, args.view_size)})

@@ -269,7 +269,7 @@ def test_smooth_normal_gradients_reach_the_vertices():
     for space in ("release", "camera"):
         renderer = NormalRenderer(faces, len(vertices), pixels, 2, normal_space=space)
 
-        def loss(v):
+        def loss(v, renderer=renderer):
             return float((renderer.render(torch.from_numpy(v), cameras, seed=3) * weights).sum())
 
         v = torch.from_numpy(vertices.copy()).requires_grad_(True)

@@ -33,7 +33,7 @@ def test_the_default_list_is_the_papers_forty_with_their_base_meshes():
     assert Counter(categories) == {"surface": 20, "a": 7, "b": 3, "c": 1, "d": 6, "e": 2, "f": 1}
     assert entries[0].prompt == "A blanket surface with many flowers" and entries[31].prompt == "A horn of a dragon"
     assert entries[31].name == "32_a_horn_of_a_dragon"
-    for entry, category in zip(entries, categories):  # every base mesh and mask loads
+    for entry, category in zip(entries, categories, strict=True):  # every base mesh and mask loads
         grid = RunConfig.from_dict({"guidance": {"prompt": entry.prompt}, "grid": entry.overrides}).grid
         if category == "surface":  # zero start, no mask, as the paper's comparison
             assert (grid.init, grid.mask) == ("zero", "")

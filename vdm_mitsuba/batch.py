@@ -147,7 +147,7 @@ def parse_prompts(lines: list[str], path: Path) -> list[Entry]:
         seen[key] = number
         parsed.append((prompt, where, overrides))
     names = unique_names([slug(prompt) for prompt, _, _ in parsed])
-    return [Entry(prompt, name, where, overrides) for (prompt, where, overrides), name in zip(parsed, names)]
+    return [Entry(prompt, name, where, overrides) for (prompt, where, overrides), name in zip(parsed, names, strict=True)]
 
 
 def read_prompts(path) -> list[Entry]:
@@ -353,7 +353,7 @@ def run_batch(entries: list[Entry], out, *, ray: str | None = None, library=None
     if library is not None:  # the library holds brushes at the sizes Blender's baker writes
         from .export import check_export_resolution
 
-        for entry, run in zip(entries, configs):
+        for entry, run in zip(entries, configs, strict=True):
             try:
                 check_export_resolution(run.grid.resolution)
             except InputError as err:

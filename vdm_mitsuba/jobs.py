@@ -22,8 +22,8 @@ from .errors import InputError, Interrupted
 from .files import atomic_path, check_output_path, write_exr, write_png
 from .grid import grid_faces, vdm_to_vertices
 from .initial import initial_vdm, load_mask
-from .loop import Optimisation
 from .laplacian import mesh_laplacian
+from .loop import Optimisation
 
 # callback(iteration, loss, brush so far) -> False to stop the run (its checkpoint saved)
 Callback = Callable[[int, float, Brush], object]

@@ -59,7 +59,7 @@ def sample_cameras(rng: np.random.Generator, count: int, elevation=(math.pi / 18
     10 to 60 degrees, the release's ``sample_view_obj`` (the paper's section 4 says 0 to 60)."""
     el = rng.uniform(*elevation, size=count)
     az = rng.uniform(0.0, 2 * math.pi, size=count)
-    return [Camera(float(e), float(a), radius, fov) for e, a in zip(el, az)]
+    return [Camera(float(e), float(a), radius, fov) for e, a in zip(el, az, strict=True)]
 
 
 def vertex_normals(vertices: torch.Tensor, faces: torch.Tensor, transform: np.ndarray | None = None) -> torch.Tensor:

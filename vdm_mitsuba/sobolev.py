@@ -16,7 +16,6 @@ from scipy import fft
 
 from .grid import border_mask
 
-
 LEAF_SIZE = 32  # the dissection leaves blocks of up to this many vertices whole (fastest solve, measured)
 
 
@@ -196,7 +195,7 @@ def _level_blocks(L: sp.coo_matrix, node: np.ndarray, height: np.ndarray):
         at = np.zeros(nodes_count, np.int64)
         at[nodes] = np.arange(len(nodes))
         slot[members] = start + size * at[node[members]] + offset[members]
-        plan.append((h, nodes, at, size, start, list(zip(np.r_[0, ends[:-1]], ends))))
+        plan.append((h, nodes, at, size, start, list(zip(np.r_[0, ends[:-1]], ends, strict=True))))
         start += size * len(nodes)
     scratch = start
 

@@ -12,9 +12,9 @@ import torch
 from diffusers import AutoencoderKL, DDPMScheduler, UNet2DConditionModel
 from transformers import CLIPTextModel, CLIPTokenizer
 
-from .defaults import DEFAULT_MODEL
 from ..errors import InputError
 from ..hub import quiet_libraries, resolve_model
+from .defaults import DEFAULT_MODEL
 
 # Each diffusers subfolder, the file that proves it is there, and how to load it.
 _PARTS = {

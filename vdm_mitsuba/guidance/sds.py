@@ -10,11 +10,10 @@ import math
 import torch
 import torch.nn.functional as F
 
-from .defaults import GUIDANCE_NAMES, NEGATIVE_PROMPT
 from ..errors import InputError
 from ..step import Step
 from . import prompts
-from .defaults import DEFAULT_MODEL
+from .defaults import DEFAULT_MODEL, GUIDANCE_NAMES, NEGATIVE_PROMPT
 from .models import DiffusionComponents
 
 MAX_CFG_SCALE = 1000.0

@@ -41,7 +41,7 @@ def _learn_bpe(words: list[str]) -> list[tuple[str, str]]:
     while True:
         pairs = Counter()
         for w, symbols in split.items():
-            for pair in zip(symbols, symbols[1:]):
+            for pair in zip(symbols, symbols[1:], strict=False):  # neighbours
                 pairs[pair] += counts[w]
         if not pairs:
             return merges
