@@ -308,7 +308,10 @@ def test_api_generate_and_fit_through_gradio_client(server, tmp_path):
     first = client.submit("A horn++ of a deer", iterations=3, init="spike", api_name="/generate", **SMALL)
     second = client.submit("a dragon scale", iterations=2, api_name="/generate", **SMALL)  # at once: both finish
     paths = [Path(first.result(timeout=120)), Path(second.result(timeout=120))]
-    folders = sorted((server.out / "runs").iterdir())[-2:]
+    # Submitted at once, they may be queued in either order: each run folder is found by its prompt.
+    folders = {RunConfig.load(folder / "brush.toml").guidance.prompt: folder
+               for folder in sorted((server.out / "runs").iterdir())[-2:]}
+    folders = [folders["A horn++ of a deer"], folders["a dragon scale"]]
     for path, folder in zip(paths, folders, strict=True):
         assert np.array_equal(read_exr(path), read_exr(folder / "brush.exr"))
         assert np.array_equal(read_exr(path), cli_generate(folder / "brush.toml", tmp_path / f"{folder.name}.exr"))

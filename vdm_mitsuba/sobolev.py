@@ -159,66 +159,90 @@ class _Level(NamedTuple):
     colours: list            # (first, last) node ranges whose rows do not overlap
 
 
-def _level_blocks(L: sp.coo_matrix, node: np.ndarray, height: np.ndarray):
+class _LevelLayout(NamedTuple):
+    """Where one level's nodes sit in the node-major vector (phase 2 of ``_level_blocks``)."""
+
+    height: int
+    nodes: np.ndarray        # (k,) the level's tree nodes, grouped by colour
+    place: np.ndarray        # (nodes_count,) each of those nodes' place in the level
+    size: int                # slots per node: the level's largest node
+    start: int               # the level's first slot
+    colours: list            # (first, last) ranges of ``nodes`` of one colour
+
+
+class LevelBlocks(NamedTuple):
+    """The factor as the level solve reads it."""
+
+    levels: list             # _Level per tree height, leaves first
+    slot: np.ndarray         # (n,) each unknown's slot in the node-major vector
+    scratch: int             # the first unused slot: padded rows point there
+
+
+def _level_blocks(L: sp.coo_matrix, node: np.ndarray, height: np.ndarray) -> LevelBlocks:
     """The unit lower factor L (n, n) as dense per-node blocks grouped by tree height.
 
+    L      : (n, n) SuperLU's unit lower factor in elimination order.
     node   : (n,) tree node of each unknown, non-decreasing in elimination order.
-    height : (nodes,) each node's height; L may link a node only to higher ones.
-    Returns the levels, each unknown's slot, and the scratch slot (the first unused one).
+    height : (nodes_count,) each node's height; L may link a node only to higher ones.
     """
+    # Phase 1: the strictly lower entries, each unknown's place in its node, and the distinct
+    # rows below each node's diagonal block.
     n, nodes_count = len(node), len(height)
     strict = L.row > L.col
     row, col, value = L.row[strict], L.col[strict], L.data[strict]
-    same = node[row] == node[col]
-    if np.any(height[node[row[~same]]] <= height[node[col[~same]]]):
+    same_node = node[row] == node[col]
+    if np.any(height[node[row[~same_node]]] <= height[node[col[~same_node]]]):
         raise RuntimeError("the factor links tree nodes out of the dissection's order")
     count = np.bincount(node, minlength=nodes_count)
     offset = np.arange(n) - (np.cumsum(count) - count)[node]  # place of each unknown in its node
-    # The distinct rows below each node's diagonal block (CSR: node -> sorted rows).
-    out_node, out_row = node[col[~same]], row[~same]
-    below = sp.csr_matrix((np.ones(len(out_row), np.int32), (out_node, out_row)), shape=(nodes_count, n))
+    below = sp.csr_matrix((np.ones(int((~same_node).sum()), np.int32), (node[col[~same_node]], row[~same_node])),
+                          shape=(nodes_count, n))  # node -> its sorted rows below
     below.sum_duplicates()
     below_count = np.diff(below.indptr)
     below_node = np.repeat(np.arange(nodes_count), below_count)
     below_key = below_node * n + below.indices  # sorted
 
-    # Node-major slots: level by level; in a level, node after node by colour, each padded to
-    # the level's largest node. (Pinning can empty whole levels.)
-    slot, plan, start = np.empty(n, np.int64), [], 0
-    for h in np.unique(height):
-        nodes = np.flatnonzero(height == h)
-        members = np.flatnonzero(height[node] == h)
+    # Phase 2: node-major slots, level by level; in a level, node after node by colour, each
+    # padded to the level's largest node. (Pinning can empty whole levels.)
+    slot, layouts, start = np.empty(n, np.int64), [], 0
+    for level_height in np.unique(height):
+        nodes = np.flatnonzero(height == level_height)
+        members = np.flatnonzero(height[node] == level_height)
         colour = _colour(nodes, below)
         nodes = nodes[np.argsort(colour, kind="stable")]
         ends = np.cumsum(np.bincount(colour))
-        size = count[nodes].max()
-        at = np.zeros(nodes_count, np.int64)
-        at[nodes] = np.arange(len(nodes))
-        slot[members] = start + size * at[node[members]] + offset[members]
-        plan.append((h, nodes, at, size, start, list(zip(np.r_[0, ends[:-1]], ends, strict=True))))
+        size = int(count[nodes].max())
+        place = np.zeros(nodes_count, np.int64)
+        place[nodes] = np.arange(len(nodes))
+        slot[members] = start + size * place[node[members]] + offset[members]
+        colours = list(zip(np.r_[0, ends[:-1]], ends, strict=True))
+        layouts.append(_LevelLayout(int(level_height), nodes, place, size, start, colours))
         start += size * len(nodes)
     scratch = start
 
-    # Each entry of L, grouped by its column's level.
-    entry_level = height[node[col]]
-    by_level = np.argsort(entry_level, kind="stable")
+    # Phase 3: each level's dense blocks from the entries of L in its columns: the inverted
+    # diagonal blocks, the blocks below them and the slots of their rows.
+    entry_height = height[node[col]]
+    by_height = np.argsort(entry_height, kind="stable")
     levels = []
-    for h, nodes, at, size, start, colours in plan:
-        entries = by_level[np.searchsorted(entry_level[by_level], h):np.searchsorted(entry_level[by_level], h + 1)]
-        r, c, v, inside = row[entries], col[entries], value[entries], same[entries]
-        k, width = len(nodes), int(below_count[nodes].max())
+    for layout in layouts:
+        first = np.searchsorted(entry_height[by_height], layout.height)
+        last = np.searchsorted(entry_height[by_height], layout.height + 1)
+        entries = by_height[first:last]
+        rows_of, cols_of, values, inside = row[entries], col[entries], value[entries], same_node[entries]
+        k, width, size = len(layout.nodes), int(below_count[layout.nodes].max()), layout.size
         lower = np.zeros((k, size, size))
-        lower[at[node[c[inside]]], offset[r[inside]], offset[c[inside]]] = v[inside]
+        lower[layout.place[node[cols_of[inside]]], offset[rows_of[inside]], offset[cols_of[inside]]] = values[inside]
         inverse = np.linalg.inv(lower + np.eye(size)).astype(np.float32)
-        r, c, v = r[~inside], c[~inside], v[~inside]
-        place = np.searchsorted(below_key, node[c] * n + r) - below.indptr[node[c]]
+        rows_of, cols_of, values = rows_of[~inside], cols_of[~inside], values[~inside]
+        place_below = np.searchsorted(below_key, node[cols_of] * n + rows_of) - below.indptr[node[cols_of]]
         blocks = np.zeros((k, width, size), np.float32)
-        blocks[at[node[c]], place, offset[c]] = v
+        blocks[layout.place[node[cols_of]], place_below, offset[cols_of]] = values
         rows = np.full((k, width), scratch, np.int64)
-        mine = np.flatnonzero(height[below_node] == h)
-        rows[at[below_node[mine]], mine - below.indptr[below_node[mine]]] = slot[below.indices[mine]]
-        levels.append(_Level(start, start + k * size, inverse, blocks, rows, colours))
-    return levels, slot, scratch
+        mine = np.flatnonzero(height[below_node] == layout.height)
+        rows[layout.place[below_node[mine]], mine - below.indptr[below_node[mine]]] = slot[below.indices[mine]]
+        levels.append(_Level(layout.start, layout.start + k * size, inverse, blocks, rows, layout.colours))
+    return LevelBlocks(levels, slot, scratch)
 
 
 def _colour(nodes: np.ndarray, below: sp.csr_matrix) -> np.ndarray:
