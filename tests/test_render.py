@@ -33,24 +33,7 @@ def test_cameras_are_seeded_and_in_range():
 def face_ids(vertices, faces, cameras, resolution, seed):
     """(N, R, R) index of the triangle each pixel sees (-1 for background), from Mitsuba's
     prim_index, with the same batch sensor and sampler seed as NormalRenderer."""
-    from vdm_mitsuba.backend import mitsuba
-
-    mi = mitsuba()
-    mesh = mi.Mesh("m", len(vertices), len(faces), has_vertex_normals=False)
-    p = mi.traverse(mesh)
-    p["vertex_positions"], p["faces"] = mi.Float(vertices.ravel()), mi.UInt32(faces.ravel())
-    p.update()
-    sensor = {"type": "batch", "sampler": {"type": "independent", "sample_count": 1},
-              "film": {"type": "hdrfilm", "width": len(cameras) * resolution, "height": resolution,
-                       "rfilter": {"type": "box"}}}
-    for k, cam in enumerate(cameras):
-        sensor[f"view{k}"] = {"type": "perspective", "fov": cam.fov, "fov_axis": "x", "to_world":
-                              mi.ScalarTransform4f().look_at(origin=cam.origin, target=[0, 0, 0], up=[0, 0, 1])}
-    scene = mi.load_dict({"type": "scene", "integrator": {"type": "aov", "aovs": "pi:prim_index,d:depth"},
-                          "m": mesh, "sensor": sensor})
-    image = np.array(mi.render(scene, seed=seed, spp=1))
-    ids = np.where(image[..., 1] > 0, image[..., 0].round(), -1).astype(int)
-    return ids.reshape(resolution, len(cameras), resolution).transpose(1, 0, 2)
+    return surface_points(vertices, faces, cameras, resolution, seed)[0]
 
 
 def test_gradient_matches_central_differences():
