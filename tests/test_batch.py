@@ -234,35 +234,6 @@ def test_a_library_in_a_missing_folder_is_refused_before_any_brush(tmp_path, cap
     assert not (tmp_path / "out").exists()
 
 
-def blender_python():
-    """The Python with Blender's bpy (as tests/test_blender.py finds it), or None."""
-    for python in (os.environ.get("VDM_BLENDER_PYTHON"), str(REPO / ".venv-blender" / "bin" / "python")):
-        if python and Path(python).is_file():
-            return python
-    return None
-
-
-def test_batch_library_holds_every_brush_by_its_prompt(tmp_path, tiny_model, capsys):
-    import vdm_mitsuba.blender
-
-    if not hasattr(vdm_mitsuba.blender, "write_library"):
-        pytest.skip("vdm_mitsuba.blender.write_library (blender-library, issue 12 part 1) is not in this tree")
-    python = blender_python()
-    if python is None:
-        pytest.skip("no Blender Python (scripts/setup_blender.sh makes .venv-blender)")
-    os.environ.setdefault("VDM_BLENDER_PYTHON", python)
-    prompts, out = tmp_path / "p.txt", tmp_path / "out"
-    prompts.write_text("A horn++ of a deer | init=spike\nA dragon scale surface\n")
-    assert main(["batch", str(prompts), "--out", str(out), "--model", str(tiny_model), "--resolution", "128",
-                 "--render-res", "32", "--views", "1", "--iterations", "2", "--quiet",
-                 "--library", str(out / "brushes.blend")]) == 0
-    assert "Asset Libraries" in capsys.readouterr().out
-    listed = subprocess.run([python, "-c", "import bpy, sys\nwith bpy.data.libraries.load(sys.argv[1], assets_only=True)"
-                             " as (found, _):\n    print('|'.join(sorted(found.brushes)))", str(out / "brushes.blend")],
-                            capture_output=True, text=True, check=True)
-    assert listed.stdout.strip().splitlines()[-1] == "A dragon scale surface|A horn++ of a deer"
-
-
 def test_a_library_for_brushes_blender_cannot_take_is_refused_before_any_brush(tmp_path, capsys):
     prompts = tmp_path / "p.txt"
     prompts.write_text("A goat horn\n")

@@ -284,3 +284,49 @@ def test_library_refuses_a_file_that_is_not_a_blend(tmp_path, capsys):
     assert "old.blend: Blender could not open it" in err and err.count("\n") == 1, err
     assert (tmp_path / "old.blend").read_text() == "not a blend file"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["good.exr", "old.blend"]
+
+
+def list_brushes(python: str, blend: Path) -> list[str]:
+    """The brush assets of ``blend``, as a fresh Blender lists them."""
+    listed = subprocess.run([python, "-c", "import bpy, sys\nwith bpy.data.libraries.load(sys.argv[1], assets_only=True)"
+                             " as (found, _):\n    print('|'.join(sorted(found.brushes)))", str(blend)],
+                            capture_output=True, text=True, check=True)
+    return listed.stdout.strip().splitlines()[-1].split("|")
+
+
+def test_batch_library_holds_every_brush_by_its_prompt(tmp_path, tiny_model, capsys, monkeypatch):
+    from vdm_mitsuba.cli import main
+
+    python = blender_python()
+    monkeypatch.setenv("VDM_BLENDER_PYTHON", python)
+    prompts, out = tmp_path / "p.txt", tmp_path / "out"
+    prompts.write_text("A horn++ of a deer | init=spike\nA dragon scale surface\n")
+    assert main(["batch", str(prompts), "--out", str(out), "--model", str(tiny_model), "--resolution", "128",
+                 "--render-res", "32", "--views", "1", "--iterations", "2", "--quiet",
+                 "--library", str(out / "brushes.blend")]) == 0
+    assert "Asset Libraries" in capsys.readouterr().out
+    assert list_brushes(python, out / "brushes.blend") == ["A dragon scale surface", "A horn++ of a deer"]
+
+
+def test_studio_offers_a_finished_brush_as_a_blender_asset_library(tmp_path, tiny_model, monkeypatch):
+    import zipfile
+
+    from vdm_mitsuba.studio import Studio
+
+    python = blender_python()
+    monkeypatch.setenv("VDM_BLENDER_PYTHON", python)
+    studio = Studio(tmp_path / "studio", model=str(tiny_model))
+    settings = {"resolution": 128, "render_res": 32, "views": 1, "iterations": 2, "model": str(tiny_model),
+                "snapshot_every": 0, "half": False}
+    shape = (None, 1.0, 0.0, 0.0, 0.0, "spike", None, "blender")
+    run = studio.submit_generate("A horn++ of a deer", shape, None, None, 1.0, settings)
+    assert studio.runs.wait(run.id, timeout=300).state == "done"
+    try:
+        archive = studio.blender_library(run.id)
+    finally:
+        studio.runs.shutdown()
+    with zipfile.ZipFile(archive) as zipped:
+        names = sorted(zipped.namelist())
+        zipped.extractall(tmp_path / "unpacked")
+    assert names == sorted([CATALOGS_FILE, f"{run.id}.blend"])
+    assert list_brushes(python, tmp_path / "unpacked" / f"{run.id}.blend") == ["A horn++ of a deer"]

@@ -22,7 +22,7 @@ from .api import SNAPSHOT_EVERY  # noqa: E402
 from .brush import Brush  # noqa: E402
 from .config import resolve_config, run_options  # noqa: E402
 from .errors import InputError  # noqa: E402
-from .files import write_exr, write_png  # noqa: E402
+from .files import atomic_path, write_exr, write_png  # noqa: E402
 from .guidance.prompts import check_guidance_prompt, weighted_fragments  # noqa: E402
 from .jobs import Outputs  # noqa: E402
 from .meshes import write_glb  # noqa: E402
@@ -82,6 +82,26 @@ class Studio:
         (self.out / "previews").mkdir(exist_ok=True)
         self.runs = RunQueue(self.out)
         self.defaults = {k: v for k, v in (("model", model), ("device", device)) if v is not None}
+
+    def blender_library(self, run_id: str) -> Path:
+        """The finished brush ``run_id`` as a Blender asset library (runs/ID/blender_library/ID.blend
+        with its catalog file, made by real Blender), zipped for download: unpack it into a folder
+        registered in Blender's Preferences > File Paths > Asset Libraries."""
+        import zipfile
+
+        from .blender import write_library
+
+        run = self.runs.runs.get(run_id)
+        if run is None or run.state != "done":
+            raise InputError(f"brush {run_id!r}: expected a finished brush of the library")
+        folder = run.folder / "blender_library"
+        folder.mkdir(exist_ok=True)
+        write_library([run.vdm], folder / f"{run.id}.blend")
+        archive = run.folder / f"{run.id}_blender_library.zip"
+        with atomic_path(archive) as tmp, zipfile.ZipFile(tmp, "w") as zipped:
+            for path in sorted(folder.iterdir()):
+                zipped.write(path, path.name)
+        return archive
 
     # --- shapes, masks and checks (no Gradio here: these are what the page and the API share) ---
 
@@ -408,8 +428,11 @@ class Studio:
                 with gr.Row():
                     exr = gr.DownloadButton("EXR", visible=False, elem_id="library-exr")
                     coat = gr.DownloadButton("3D-Coat EXR", visible=False, elem_id="library-3dcoat")
+                blender = gr.Button("Make a Blender asset library of it (real Blender, a few seconds)",
+                                    elem_id="library-blender")
+                blend = gr.File(label="Blender asset library (.zip: unpack into a folder registered in "
+                                "Preferences > File Paths > Asset Libraries)", elem_id="library-blend")
                 figures = gr.JSON(label="Evaluation", elem_id="library-figures")
-        gr.Markdown("The Blender asset library export belongs to the brush libraries issue and is not here yet.")
 
         def select(event: gr.SelectData):
             items = self._library_items()
@@ -441,6 +464,8 @@ class Studio:
         chosen.change(_errors_to_page(details), chosen, [view, settings, exr, coat, figures])
         use.click(_errors_to_page(use_brush), chosen, [shape_inputs[5], tabs], api_visibility="private")
         evaluate.click(_errors_to_page(evaluate_brush), chosen, figures, api_visibility="private")
+        blender.click(_errors_to_page(lambda run_id: str(self.blender_library(run_id))), chosen, blend,
+                      api_visibility="private")
         return {"gallery": gallery, "chosen": chosen}
 
     def _api_endpoints(self, prompt, generate_form, mask_ratio, target, fit_form):
