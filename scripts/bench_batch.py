@@ -44,8 +44,8 @@ def start_ray(work: Path, env: dict) -> tuple[subprocess.Popen, str]:
     """A one-CPU Ray head on 127.0.0.1 (``ray start --block``: SIGTERM stops it and its workers)."""
     port, log = free_port(), work / "ray.log"
     head = subprocess.Popen([str(Path(sys.executable).with_name("ray")), "start", "--head", "--block", "--port", str(port),
-                             "--node-ip-address", "127.0.0.1", "--num-cpus", "1", "--ray-client-server-port",
-                             str(free_port()), "--dashboard-port", str(free_port()), "--include-dashboard=false",
+                             "--node-ip-address", "127.0.0.1", "--num-cpus", "1",
+                             "--dashboard-port", str(free_port()), "--include-dashboard=false",
                              "--disable-usage-stats"], stdout=open(log, "w"), stderr=subprocess.STDOUT,
                             env=dict(env, RAY_AUTH_MODE="disabled"))
     while "block forever" not in log.read_text():

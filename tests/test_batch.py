@@ -104,6 +104,17 @@ def test_a_worker_loads_each_model_once(tiny_model, monkeypatch):
     assert batch._worker_guide(other) is not guide and batch._worker_guide(other).precision == "bf16"
 
 
+def client_server_port() -> list[str]:
+    """A free port for the Ray Client server where Ray would start one (ray[client], with grpc, is
+    installed: it would take 10001, maybe another cluster's); plain ``ray``, which setup.sh
+    installs, starts none and refuses the flag."""
+    try:
+        import grpc  # noqa: F401  Ray's own test for its client's dependencies
+    except ImportError:
+        return []
+    return ["--ray-client-server-port", str(free_port())]
+
+
 @pytest.fixture
 def ray_cluster(tmp_path):
     """A real Ray head on 127.0.0.1 with 2 CPUs on free ports, stopped (it and its workers) at the end.
@@ -117,7 +128,7 @@ def ray_cluster(tmp_path):
     log = open(tmp_path / "ray_start.log", "w")
     head = subprocess.Popen([str(Path(sys.executable).with_name("ray")), "start", "--head", "--block",
                              "--port", str(port), "--node-ip-address", "127.0.0.1", "--num-cpus", "2",
-                             "--ray-client-server-port", str(free_port()), "--dashboard-port", str(free_port()),
+                             *client_server_port(), "--dashboard-port", str(free_port()),
                              "--include-dashboard=false", "--disable-usage-stats"],
                             stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
                             env=dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="disabled"))

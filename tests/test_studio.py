@@ -72,6 +72,7 @@ def browser(tmp_path_factory):
         context = playwright.chromium.launch_persistent_context(
             str(tmp_path_factory.mktemp("chromium-profile")), executable_path=shutil.which("chromium"),
             headless=True, args=CHROMIUM_FLAGS, viewport={"width": 1400, "height": 1100}, accept_downloads=True)
+        context.set_default_timeout(90_000)  # a page waiting on a busy 2-core machine, not a hung one
         yield context
         context.close()
 
@@ -236,7 +237,8 @@ def test_stop_resume_and_a_second_tab_sees_the_queue(server, browser, tmp_path):
     other = open_page(browser, server.url)  # a second tab: the same runs, from the server
     other.wait_for_function(f"document.querySelector('#queue').innerText.includes({json.dumps(folder.name)})")
     page.wait_for_function("/running \\d+\\/60/.test(document.querySelector('#progress').innerText) && "
-                           "parseInt(document.querySelector('#progress').innerText.match(/(\\d+)\\/60/)[1]) > 6")
+                           "parseInt(document.querySelector('#progress').innerText.match(/(\\d+)\\/60/)[1]) > 6",
+                           timeout=180_000)  # a busy 2-core machine takes its time
     page.click("#stop")
     state = wait_state(folder, ["interrupted"])
     assert 0 < state["iteration"] < 60 and (folder / "brush.checkpoint.npz").is_file()
