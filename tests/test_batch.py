@@ -156,7 +156,7 @@ def read_progress(path: Path):
         return None
 
 
-def test_a_ray_batch_survives_a_killed_worker_and_matches_generate(tmp_path, tiny_model, ray_cluster):
+def test_a_ray_batch_survives_a_killed_worker_and_matches_generate(tmp_path, tiny_model, ray_cluster, capsys):
     prompts, out, every = tmp_path / "p.txt", tmp_path / "out", 5
     prompts.write_text("A horn++ of a deer | init=spike\nA dragon scale surface\nA torn cloth surface | seed=7\n")
     entries = read_prompts(prompts)
@@ -186,7 +186,8 @@ def test_a_ray_batch_survives_a_killed_worker_and_matches_generate(tmp_path, tin
     redone = reached - resumed_from
     message = (f"SIGKILLed worker pid {seen[1]} on {victim.name!r} at iteration {reached}; its retry resumed from "
                f"the checkpoint at iteration {resumed_from}: {redone} iteration(s) redone (checkpoints every {every})")
-    print("\n" + message)
+    with capsys.disabled():  # shown in the quiet default run too
+        print("\n" + message)
     assert 0 <= redone < every, message
     snapshots = out / f"{victim.name}_snapshots"
     # the retry went on from the checkpoint: what the killed worker wrote was kept, the rest written after

@@ -139,7 +139,7 @@ def shot(page, name: str, selector: str | None = None):
     (page.locator(selector).first if selector else page).screenshot(path=str(SHOTS / f"{name}.png"))
 
 
-def test_page_paints_a_shape_and_mask_runs_and_the_cli_reproduces_it(server, browser, tmp_path):
+def test_page_paints_a_shape_and_mask_runs_and_the_cli_reproduces_it(server, browser, tmp_path, capsys):
     page = open_page(browser, server.url)
     glb_times = []
     page.on("response", lambda r: glb_times.append((time.monotonic(), r.url)) if r.url.endswith(".glb") else None)
@@ -157,8 +157,9 @@ def test_page_paints_a_shape_and_mask_runs_and_the_cli_reproduces_it(server, bro
     fetched = [t for t, url in glb_times if preview in url]
     assert fetched, "the 3D view fetched no mesh after the stroke"
     delay = fetched[0] - drawn
-    print(f"\nstroke to 3D view ({128} px preview): the server's answer {answered - drawn:.3f} s, "
-          f"the mesh fetched by the viewer {delay:.3f} s after mouse-up")
+    with capsys.disabled():  # shown in the quiet default run too
+        print(f"\nstroke to 3D view ({128} px preview): the server's answer {answered - drawn:.3f} s, "
+              f"the mesh fetched by the viewer {delay:.3f} s after mouse-up")
     # The issue asks for 0.5 s; on this shared 2-core machine Gradio's ImageEditor alone takes 1-3 s
     # to export and upload its layers after a stroke (the preview's own work is about 0.1 s), so
     # this bounds what the page achieves rather than the goal (see docs/studio.md).
