@@ -69,3 +69,21 @@ def test_fit_on_a_mesh_uses_its_surface(tmp_path):
     write_ply(tmp_path / "bump.ply", vdm_to_vertices(target), grid_faces(48))
     fitted = fit(tmp_path, tmp_path / "bump.ply", "surface", iterations=300, lr=0.03, views=2)
     assert fitted["mean"] < 0.003 and fitted["max"] < 0.07, fitted
+
+
+def test_a_coarse_to_fine_fit_resumes_bit_for_bit_across_its_levels(tmp_path):
+    import pytest
+
+    import vdm_mitsuba as vm
+
+    write_exr(tmp_path / "target.exr", leaning_bump(16))
+    options = dict(resolution=16, render_res=16, views=1, iterations=6, coarse_res=8)  # levels: 8 to 3, 16 to 6
+    whole = vm.fit(tmp_path / "target.exr", **options)
+    assert not np.array_equal(whole.vdm, vm.fit(tmp_path / "target.exr", **{**options, "coarse_res": 0}).vdm)
+    for stop_at in (2, 3, 4):  # inside the coarse level, at its end, inside the final one
+        out = tmp_path / f"stopped_{stop_at}.exr"
+        with pytest.raises(vm.Interrupted) as stopped:
+            vm.fit(tmp_path / "target.exr", out=out, callback=lambda i, loss, brush: i < stop_at, **options)
+        assert stopped.value.brush.vdm.shape == (16, 16, 3)  # the brush so far at the final resolution
+        resumed = vm.fit(tmp_path / "target.exr", out=out, resume=True, **options)
+        assert np.array_equal(resumed.vdm, whole.vdm), stop_at

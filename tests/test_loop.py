@@ -8,7 +8,7 @@ from vdm_mitsuba.config import OptimConfig, RenderConfig
 from vdm_mitsuba.errors import NonFiniteGradients
 from vdm_mitsuba.grid import grid_faces, rest_positions
 from vdm_mitsuba.laplacian import mesh_laplacian
-from vdm_mitsuba.loop import Optimisation
+from vdm_mitsuba.loop import Level, Optimisation, coarse_to_fine
 from vdm_mitsuba.vdm import pixel_positions
 
 RES = 16
@@ -155,3 +155,11 @@ def test_the_kept_normal_maps_are_the_ones_the_loss_saw():
     assert torch.equal(opt.last_normals, seen[0])
     centre = opt.last_normals[:, 8, 8]
     assert torch.allclose(centre[0], centre[1]) and not torch.allclose(centre[0], torch.tensor([0.5, 0.5, 1.0]))
+
+
+def test_coarse_to_fine_levels_double_the_grid_and_split_the_iterations():
+    assert coarse_to_fine(128, 256, 1000, 0, 0.5) == [Level(128, 256, 1000)]
+    assert coarse_to_fine(128, 256, 1000, 64, 0.5) == [Level(64, 128, 500), Level(128, 256, 1000)]
+    assert coarse_to_fine(512, 256, 1000, 64, 0.25) == [Level(64, 128, 250), Level(128, 256, 500),
+                                                        Level(256, 256, 750), Level(512, 256, 1000)]
+    assert coarse_to_fine(100, 64, 10, 40, 0.5) == [Level(50, 64, 5), Level(100, 64, 10)]  # not below 40

@@ -26,9 +26,6 @@ LAPLACIANS = ("cotangent", "combinatorial")
 # The normal maps' space (vdm_mitsuba.render): the release's first-view clip space, each view's
 # camera frame, or brush (world) space.
 NORMAL_SPACES = ("release", "camera", "world")
-# The normal maps' space (vdm_mitsuba.render): the release's first-view clip space, each view's
-# camera frame, or brush (world) space.
-NORMAL_SPACES = ("release", "camera", "world")
 
 
 def option(default, flag: str, help: str, choices: tuple = None, invert: bool = False):
@@ -108,6 +105,10 @@ class OptimConfig:
     lr_decay: float = 0.9
     lr_decay_every: int = 500
     grad_clip: float = 20.0  # max gradient norm on u
+    coarse_resolution: int = option(0, "--coarse-res", "coarse to fine: start on --resolution halved as often as "
+                                    "it stays at least this, doubling it level by level (0 = off)")
+    final_share: float = option(0.5, "--final-share", "with --coarse-res, the fraction of the iterations run "
+                                "at the final resolution (the coarser levels share the rest)")
     seed: int = option(201, "--seed", "random seed (the authors')")
     # Baseline, not the method: weight W of W * sum_i |(L (v - v0))_i|^2 added to the loss, L the
     # Laplacian above, v0 the initial grid (vdm_mitsuba.regularize); meant with lam = 0. 0 = off.
@@ -124,6 +125,11 @@ class OptimConfig:
         _require(isinstance(self.lr_decay_every, int) and self.lr_decay_every >= 1, "lr_decay_every",
                  self.lr_decay_every, "at least 1")
         _require(_number(self.grad_clip) and self.grad_clip > 0, "grad_clip", self.grad_clip, "a positive norm")
+        _require(isinstance(self.coarse_resolution, int) and (self.coarse_resolution == 0
+                 or self.coarse_resolution >= MIN_RESOLUTION), "coarse_resolution", self.coarse_resolution,
+                 f"0 (off) or a grid resolution of at least {MIN_RESOLUTION}")
+        _require(_number(self.final_share) and 0 < self.final_share <= 1, "final_share", self.final_share,
+                 "a fraction in (0, 1]")
         _require(isinstance(self.seed, int), "seed", self.seed, "an integer")
         _require(_number(self.laplacian_reg) and self.laplacian_reg >= 0, "laplacian_reg", self.laplacian_reg,
                  "a non-negative weight")

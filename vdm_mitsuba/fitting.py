@@ -101,17 +101,23 @@ def with_method(config: RunConfig, method: str) -> RunConfig:
 
 
 class NormalMatch:
-    """Mean squared difference between the grid's normal maps and the target's, same cameras."""
+    """Mean squared difference between the grid's normal maps and the target's, same cameras,
+    rendered at the resolution of the grid's (which a coarse-to-fine run raises level by level)."""
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray, render: RenderConfig):
         # On the loop's device: dr.wrap picks the Dr.Jit backend from the tensor's device.
         device = "cuda" if render.device == "cuda" else "cpu"
         self.vertices = torch.from_numpy(np.asarray(vertices, np.float32)).to(device)
-        self.renderer = NormalRenderer(faces, len(vertices), render.resolution, render.views, render.fov, render.device,
-                                       render.normal_space)
+        self.faces, self.render = faces, render
+        self.renderers = {}  # by render resolution
 
     def __call__(self, step: Step) -> torch.Tensor:
-        target = self.renderer.render(self.vertices, step.cameras, seed=step.render_seed)
+        resolution = step.normals.shape[1]
+        if resolution not in self.renderers:
+            r = self.render
+            self.renderers[resolution] = NormalRenderer(self.faces, len(self.vertices), resolution, r.views, r.fov,
+                                                        r.device, r.normal_space)
+        target = self.renderers[resolution].render(self.vertices, step.cameras, seed=step.render_seed)
         return ((step.normals - target) ** 2).mean()
 
 

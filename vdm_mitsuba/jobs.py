@@ -7,6 +7,7 @@ SIGTERM finish the current iteration, save the checkpoint and raise ``Interrupte
 continues from it to the same result as an uninterrupted run.
 """
 import contextlib
+import dataclasses
 import signal
 import threading
 import tomllib
@@ -22,8 +23,9 @@ from .errors import InputError, Interrupted
 from .files import atomic_path, check_output_path, write_exr, write_png
 from .grid import grid_faces, vdm_to_vertices
 from .initial import initial_vdm, load_mask
-from .loop import Optimisation
+from .loop import Level, Optimisation, Schedule, coarse_to_fine
 from .laplacian import mesh_laplacian
+from .vdm import resample
 
 # callback(iteration, loss, brush so far) -> False to stop the run (its checkpoint saved)
 Callback = Callable[[int, float, Brush], object]
@@ -71,27 +73,40 @@ class Outputs:
         return None if self.vdm is None else self.vdm.with_name(self.vdm.stem + "_snapshots")
 
 
-def build_optimisation(config: RunConfig, loss_term) -> Optimisation:
-    """The Optimisation of ``config`` under ``loss_term`` (wrapped by the regularised baseline when
-    ``optim.laplacian_reg`` > 0)."""
-    grid = config.grid
-    vertices0 = vdm_to_vertices(initial_vdm(grid.init, grid.resolution, grid.init_axes))
-    mask = load_mask(grid.mask, grid.resolution) if grid.mask else None
-    laplacian = mesh_laplacian(config.optim.laplacian, vertices0, grid_faces(grid.resolution))
-    if config.optim.laplacian_reg > 0:  # the regularised baseline (paper's comparisons), off by default
-        from .regularize import LaplacianRegularization
+def build_optimisation(config: RunConfig, loss_term) -> Schedule:
+    """The optimisation of ``config`` under ``loss_term``: one level, or coarse to fine with
+    ``optim.coarse_resolution``. Each level has the Laplacian of the initial shape at its own
+    resolution, and ``loss_term`` is wrapped by the regularised baseline when
+    ``optim.laplacian_reg`` > 0."""
+    grid, optim = config.grid, config.optim
 
-        loss_term = LaplacianRegularization(loss_term, laplacian, vertices0, config.optim.laplacian_reg)
-    return Optimisation(vertices0, grid.resolution, loss_term, config.optim, config.render, laplacian, mask,
-                        grid.mask_ratio)
+    def initial_vertices(resolution: int) -> np.ndarray:
+        return vdm_to_vertices(initial_vdm(grid.init, resolution, grid.init_axes))
+
+    def make_level(level: Level, vertices0: np.ndarray, start: int) -> Optimisation:
+        rest = initial_vertices(level.resolution)
+        laplacian = mesh_laplacian(optim.laplacian, rest, grid_faces(level.resolution))
+        term = loss_term
+        if optim.laplacian_reg > 0:  # the regularised baseline (paper's comparisons), off by default
+            from .regularize import LaplacianRegularization
+
+            term = LaplacianRegularization(loss_term, laplacian, rest, optim.laplacian_reg)
+        mask = load_mask(grid.mask, level.resolution) if grid.mask else None
+        render = dataclasses.replace(config.render, resolution=level.render_resolution)
+        return Optimisation(vertices0, level.resolution, term, optim, render, laplacian, mask, grid.mask_ratio,
+                            start, level.end)
+
+    levels = coarse_to_fine(grid.resolution, config.render.resolution, optim.iterations, optim.coarse_resolution,
+                            optim.final_share)
+    return Schedule(levels, make_level, initial_vertices(levels[0].resolution))
 
 
-def save_checkpoint(path: Path, run: Optimisation, config: RunConfig) -> None:
+def save_checkpoint(path: Path, run: Schedule, config: RunConfig) -> None:
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez(f, config=np.array(config.to_toml()), **run.state_dict())
 
 
-def load_checkpoint(path: Path, run: Optimisation, config: RunConfig) -> None:
+def load_checkpoint(path: Path, run: Schedule, config: RunConfig) -> None:
     if not path.is_file():
         raise InputError(f"--resume: no checkpoint at {path}")
     with np.load(path) as saved:
@@ -103,7 +118,7 @@ def load_checkpoint(path: Path, run: Optimisation, config: RunConfig) -> None:
     run.load_state_dict(state)
 
 
-def write_snapshot(folder: Path, run: Optimisation) -> None:
+def write_snapshot(folder: Path, run: Schedule) -> None:
     folder.mkdir(exist_ok=True)
     name = f"iter_{run.iteration:06d}"
     write_exr(folder / f"{name}.exr", run.vdm())
@@ -142,8 +157,9 @@ def run_job(config: RunConfig, loss_term, outputs: Outputs, callback: Callback |
     if outputs.resume:
         load_checkpoint(outputs.checkpoint, run, config)
 
-    def brush_so_far() -> Brush:
-        return Brush(run.vdm(), config, info={"iteration": run.iteration, "skipped_steps": len(run.skipped)})
+    def brush_so_far() -> Brush:  # at the final resolution, also while a coarser level runs
+        return Brush(resample(run.vdm(), config.grid.resolution), config,
+                     info={"iteration": run.iteration, "skipped_steps": len(run.skipped)})
 
     def stop():
         if outputs.checkpoint is not None:

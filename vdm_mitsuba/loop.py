@@ -1,5 +1,5 @@
 """The optimisation loop: render, score with a pluggable loss term, precondition, step."""
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -8,11 +8,11 @@ import torch
 from .adam import AdamState, uniform_adam
 from .config import OptimConfig, RenderConfig
 from .errors import NonFiniteGradients
-from .grid import border_mask, grid_faces, vertices_to_vdm
+from .grid import border_mask, grid_faces, vdm_to_vertices, vertices_to_vdm
 from .render import NormalRenderer, sample_cameras
 from .sobolev import SobolevSolver, sobolev_solver
 from .step import LossTerm, Step
-from .vdm import zero_border
+from .vdm import resample, zero_border
 
 SKIP_WINDOW = 20  # iterations over which skipped (non-finite) steps are counted; most skipped stops the run
 
@@ -26,26 +26,30 @@ class Optimisation:
     vertices0 : (R*R, 3) initial grid positions in brush radii.
     laplacian : (R*R, R*R) sparse Laplacian of the initial mesh (the preconditioner's L).
     mask      : (R*R,) in [0, 1], white = free, or None.
+    start, end: the iterations it runs, [start, end) of the run's ``optim.iterations`` (one level
+                of a coarse-to-fine ``Schedule``); by default all of them. Seeds, the learning
+                rate's decay and the mask's share follow the run's iteration, not the level's.
     """
 
     def __init__(self, vertices0: np.ndarray, resolution: int, loss_term: LossTerm, optim: OptimConfig,
                  render: RenderConfig, laplacian: sp.spmatrix, mask: np.ndarray | None = None,
-                 mask_ratio: float = 1.0):
+                 mask_ratio: float = 1.0, start: int = 0, end: int | None = None):
         self.resolution, self.loss_term, self.optim, self.render_config = resolution, loss_term, optim, render
         faces = grid_faces(resolution)
         self.renderer = NormalRenderer(faces, len(vertices0), render.resolution, render.views, render.fov, render.device,
                                        render.normal_space)
         self.laplacian = laplacian
-        self.vertices = np.array(vertices0, np.float32)
+        self.vertices0 = np.array(vertices0, np.float32)
+        self.vertices = self.vertices0
+        self.iteration, self.end = start, optim.iterations if end is None else end
         self.mask = None if mask is None else np.asarray(mask, np.float32).ravel()
         self.mask_until = 0 if mask is None else round(mask_ratio * optim.iterations)
-        self.masked = self.mask_until > 0
+        self.masked = self.mask_until > start
         self.solver = self._solver(self.masked)
         self.u_init = self.solver.to_differential(self.vertices)
         self.u = self.u_init.copy()
         self.adam = AdamState.zeros(self.u.shape)
         self.device = "cuda" if render.device == "cuda" else "cpu"
-        self.iteration = 0
         self.skipped: list[int] = []  # iterations whose gradient was not finite (nothing changed)
         self.last_normals = None
 
@@ -131,13 +135,13 @@ class Optimisation:
                                      "with --precision fp16 or bf16, use fp32")
 
     def _mask_ends(self) -> bool:
-        """Whether the mask has held for its share of the run and iterations remain without it."""
-        return self.masked and self.mask_until <= self.iteration < self.optim.iterations
+        """Whether the mask has held for its share of the run and iterations of this level remain without it."""
+        return self.masked and self.mask_until <= self.iteration < self.end
 
     def run(self, on_step: Callable[["Optimisation", float], None] | None = None) -> None:
-        """Steps until ``optim.iterations``; ``on_step(self, loss)`` after each iteration
+        """Steps until ``end``; ``on_step(self, loss)`` after each iteration
         (progress, snapshots, checkpoints, stop requests)."""
-        while self.iteration < self.optim.iterations:
+        while self.iteration < self.end:
             loss = self.step()
             if on_step is not None:
                 on_step(self, loss)
@@ -147,8 +151,9 @@ class Optimisation:
         return zero_border(vertices_to_vdm(self.vertices, self.resolution))
 
     def state_dict(self) -> dict:
-        """Everything a resumed run needs (positions follow from u; seeds from the iteration)."""
-        return {"iteration": self.iteration, "u": self.u, "adam_m": self.adam.m, "adam_v": self.adam.v,
+        """Everything a resumed run needs (seeds follow from the iteration). The positions follow
+        from u too, but are kept as they are: a next level starts from them exactly."""
+        return {"iteration": self.iteration, "u": self.u, "vertices": self.vertices, "adam_m": self.adam.m, "adam_v": self.adam.v,
                 "adam_t": self.adam.t, "skipped": np.array(self.skipped, np.int64)}
 
     def load_state_dict(self, state: dict) -> None:
@@ -159,4 +164,89 @@ class Optimisation:
         self.adam = AdamState(np.asarray(state["adam_m"], np.float32), np.asarray(state["adam_v"], np.float32),
                               int(state["adam_t"]))
         self.skipped = [int(k) for k in state.get("skipped", ())]
-        self.vertices = self.solver.from_differential(self._confined(self.u), self.vertices)
+        self.vertices = np.asarray(state["vertices"], np.float32)
+
+
+class Level(NamedTuple):
+    """One level of a coarse-to-fine schedule: grid and render resolution, and the run's
+    iteration at which it ends (it starts where the level before ended)."""
+
+    resolution: int
+    render_resolution: int
+    end: int
+
+
+def coarse_to_fine(resolution: int, render_resolution: int, iterations: int, coarse_resolution: int,
+                   final_share: float) -> list[Level]:
+    """The levels of a run: ``resolution`` halved as often as it stays at least
+    ``coarse_resolution``, then doubled back level by level (a single level when
+    ``coarse_resolution`` is 0 or above half of it). The final level takes ``final_share`` of
+    the iterations and the coarser ones share the rest equally. A coarser level renders at
+    twice its grid resolution, up to ``render_resolution``: finer renders than that see no
+    more of its faces and cost more."""
+    grids = [resolution]
+    while coarse_resolution and grids[0] // 2 >= coarse_resolution:
+        grids.insert(0, grids[0] // 2)
+    if len(grids) == 1:
+        return [Level(resolution, render_resolution, iterations)]
+    coarse = iterations - round(final_share * iterations)
+    ends = [round(coarse * (k + 1) / (len(grids) - 1)) for k in range(len(grids) - 1)] + [iterations]
+    return [Level(r, min(render_resolution, 2 * r), end) for r, end in zip(grids[:-1], ends[:-1])] + \
+        [Level(resolution, render_resolution, iterations)]
+
+
+# make_level(level, vertices0 (R*R, 3) of the level's grid, start iteration) -> its Optimisation
+LevelFactory = Callable[[Level, np.ndarray, int], Optimisation]
+
+
+class Schedule:
+    """A run over coarse-to-fine levels, each an ``Optimisation`` of its own grid.
+
+    A level starts from the positions the one before ended with, resampled to its grid (as a
+    VDM, the way Blender reads one), with its own preconditioner and fresh Adam moments (the
+    old ones belong to another grid). One level is the plain loop. The run's iteration counts
+    on across levels, so its seeds are those of a one-level run at the same iteration.
+    """
+
+    def __init__(self, levels: list[Level], make_level: LevelFactory, vertices0: np.ndarray):
+        self.levels, self.make_level = levels, make_level
+        self.level = 0
+        self.stage = make_level(levels[0], vertices0, 0)
+        self.iterations = levels[-1].end
+
+    def __getattr__(self, name):  # iteration, skipped, loss_term, last_normals, vdm(): the current level's
+        if name == "stage":
+            raise AttributeError(name)
+        return getattr(self.stage, name)
+
+    def step(self) -> float:
+        """One iteration of the current level, moving to the next first when this one has ended."""
+        if self.stage.iteration >= self.stage.end and self.level + 1 < len(self.levels):
+            self._enter(self.level + 1, vdm_to_vertices(resample(self.stage.vdm(), self.levels[self.level + 1].resolution)))
+        return self.stage.step()
+
+    def _enter(self, level: int, vertices0: np.ndarray) -> None:
+        skipped = self.stage.skipped
+        self.stage = self.make_level(self.levels[level], vertices0, self.stage.iteration)
+        self.stage.skipped, self.level = skipped, level
+
+    def run(self, on_step: Callable[["Schedule", float], None] | None = None) -> None:
+        """Steps until the last level's end; ``on_step(self, loss)`` after each iteration."""
+        while self.iteration < self.iterations:
+            loss = self.step()
+            if on_step is not None:
+                on_step(self, loss)
+
+    def state_dict(self) -> dict:
+        """The current level's state, its index and (past the first) the positions it started from."""
+        state = {**self.stage.state_dict(), "level": self.level}
+        if self.level:
+            state["level_vertices0"] = self.stage.vertices0
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        level = int(state.get("level", 0))
+        if level:
+            self.stage.iteration = int(state["iteration"])
+            self._enter(level, np.asarray(state["level_vertices0"], np.float32))
+        self.stage.load_state_dict(state)
