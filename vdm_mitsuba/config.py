@@ -151,6 +151,8 @@ class FitConfig:
     target: str = ""
     match: str = option("both", "--match", "match the target's normal maps, its surface, or both", MATCHES)
     surface_weight: float = 1.0
+    surface_samples: int = option(0, "--surface-samples", "grid vertices and target points the surface term "
+                                  "draws per iteration, each way (0 = all)")
     method: str = option("auto", "--method", "bake (exact, from the mesh's UVs), optimise, or auto: bake when the "
                          "UVs allow it", FIT_METHODS)
 
@@ -160,6 +162,8 @@ class FitConfig:
         _require(self.match in MATCHES, "match", self.match, "normals, surface or both")
         _require(_number(self.surface_weight) and self.surface_weight >= 0, "surface_weight", self.surface_weight,
                  "a non-negative weight")
+        _require(isinstance(self.surface_samples, int) and self.surface_samples >= 0, "surface_samples",
+                 self.surface_samples, "0 (all) or a positive count")
 
 
 @dataclass(frozen=True)

@@ -125,23 +125,34 @@ class SurfaceMatch:
     """Symmetric mean squared nearest-point distance between grid vertices and target points.
 
     points : (P, 3) samples of the target surface (vertices and, for coarse meshes, more).
+    samples: grid vertices and target points drawn afresh each iteration (step.generator) for
+             each direction of the term, or 0 for all of them. A fine grid's nearest-point
+             searches cost more than the rest of its step: at 512 px, seconds, all of them.
     """
 
-    def __init__(self, points: np.ndarray):
+    def __init__(self, points: np.ndarray, samples: int = 0):
         self.points_cpu = np.asarray(points, np.float32)
         self.points = torch.from_numpy(self.points_cpu)
         self.tree = cKDTree(self.points_cpu)
+        self.samples = samples
+
+    def _draw(self, count: int, step: Step):
+        """This iteration's sample of ``count`` items: sorted indices, or a slice of all of them."""
+        if not self.samples or self.samples >= count:
+            return slice(None)
+        return torch.randperm(count, generator=step.generator)[: self.samples].sort().values.numpy()
 
     def __call__(self, step: Step) -> torch.Tensor:
         v = step.vertices
         if self.points.device != v.device:  # moved once, to the loop's device
             self.points = self.points.to(v.device)
         current = v.detach().cpu().numpy()  # the nearest-point searches run on the CPU
-        _, to_target = self.tree.query(current, workers=-1)
-        _, to_grid = cKDTree(current).query(self.points_cpu, workers=-1)
+        grid, points = self._draw(len(current), step), self._draw(len(self.points_cpu), step)
+        _, to_target = self.tree.query(current[grid], workers=-1)
+        _, to_grid = cKDTree(current).query(self.points_cpu[points], workers=-1)
         to_target, to_grid = (torch.from_numpy(i).to(v.device) for i in (to_target, to_grid))
-        return (((v - self.points[to_target]) ** 2).sum(1).mean()
-                + ((v[to_grid] - self.points) ** 2).sum(1).mean())
+        return (((v[grid] - self.points[to_target]) ** 2).sum(1).mean()
+                + ((v[to_grid] - self.points[points]) ** 2).sum(1).mean())
 
 
 class FitLoss:
@@ -155,7 +166,7 @@ class FitLoss:
         if fit.match in ("surface", "both") and fit.surface_weight > 0:
             # At least two target points per grid vertex, so a coarse mesh pulls like a dense one.
             points = surface_points(*target, count=2 * grid_vertices - len(target[0]))
-            self.terms.append((fit.surface_weight, SurfaceMatch(points)))
+            self.terms.append((fit.surface_weight, SurfaceMatch(points, fit.surface_samples)))
 
     def __call__(self, step: Step) -> torch.Tensor:
         return sum(weight * term(step) for weight, term in self.terms)
