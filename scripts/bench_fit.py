@@ -1,11 +1,13 @@
 """How well and how fast ``fit`` recovers the example targets, by the UV bake and by the optimisation.
 
-    python scripts/bench_fit.py [--resolutions 128 512] [--routes bake optimise] [--iterations N] [--json]
+    python scripts/bench_fit.py [--resolutions 128 512] [--routes bake optimise previous] [--iterations N] [--json]
 
 Targets: scenes/leaning_bump.exr, scenes/ear.ply and the harder scenes/hook.ply and
 scenes/cave.ply (scripts/make_scenes.py; the latter two carry UVs, so they can be baked).
-For each target, resolution and route (``--method bake``, or ``--method optimise`` at the
-current defaults, ``--iterations`` overriding the count for a quick run):
+For each target, resolution and route (``bake``: ``--method bake``; ``optimise``: ``--method
+optimise`` at fit's current defaults; ``previous``: the same at the defaults before the
+coarse-to-fine schedule, ``PREVIOUS_DEFAULTS`` below, given as explicit options; ``--iterations``
+overrides the count for a quick run):
 
 - the symmetric surface distance (mean, max, brush radii) between the result's grid mesh and
   that of the VDM the target was made from, at the same resolution, over the clearly displaced
@@ -16,6 +18,7 @@ A route the target does not allow (a bake without UVs) is reported with the reas
 """
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -36,6 +39,9 @@ from vdm_mitsuba.metrics import self_intersection_ratio  # noqa: E402
 from vdm_mitsuba.vdm import resample  # noqa: E402
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
+# fit's optimisation defaults before the coarse-to-fine schedule (docs/fit.md): one level of 1000
+# iterations, every grid vertex and target point in the surface term, cameras 10 to 60 degrees up.
+PREVIOUS_DEFAULTS = {"iterations": 1000, "coarse_res": 0, "surface_samples": 0, "elevation_min": 10.0}
 CLEARLY_DISPLACED = 0.02  # radii
 # The VDM each target was made from, at a given resolution.
 REFERENCES = {"leaning_bump.exr": lambda r: resample(read_exr(SCENES / "leaning_bump.exr"), r),
@@ -55,10 +61,13 @@ def score(vdm: np.ndarray, reference: np.ndarray) -> dict:
 
 def run(target: Path, resolution: int, route: str, iterations: int | None, folder: Path) -> dict:
     out = folder / f"{target.stem}_{resolution}_{route}.exr"
-    options = {"iterations": iterations} if iterations and route == "optimise" else {}
+    options = {"bake": {"method": "bake"}, "optimise": {"method": "optimise"},
+               "previous": {"method": "optimise", **PREVIOUS_DEFAULTS}}[route]
+    if iterations and route != "bake":
+        options["iterations"] = iterations
     start = time.perf_counter()
     try:
-        brush = vm.fit(target, out=out, resolution=resolution, method=route, **options)
+        brush = vm.fit(target, out=out, resolution=resolution, **options)
     except vm.InputError as err:
         return {"skipped": str(err)}
     wall = time.perf_counter() - start
@@ -68,7 +77,8 @@ def run(target: Path, resolution: int, route: str, iterations: int | None, folde
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--resolutions", type=int, nargs="+", default=[128, 512])
-    parser.add_argument("--routes", nargs="+", choices=["bake", "optimise"], default=["bake", "optimise"])
+    parser.add_argument("--routes", nargs="+", choices=["bake", "optimise", "previous"],
+                        default=["bake", "optimise", "previous"])
     parser.add_argument("--iterations", type=int, help="optimisation steps (default: fit's own)")
     parser.add_argument("--targets", nargs="+", default=sorted(REFERENCES), choices=sorted(REFERENCES))
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -79,7 +89,8 @@ def main():
             for resolution in args.resolutions:
                 for route in args.routes:
                     row = run(SCENES / target, resolution, route, args.iterations, Path(folder))
-                    results.append({"target": target, "resolution": resolution, "route": route, **row})
+                    results.append({"target": target, "resolution": resolution, "route": route, **row,
+                                    "load_average": round(os.getloadavg()[0], 1)})
                     if not args.json:
                         print(json.dumps(results[-1]), flush=True)
     if args.json:

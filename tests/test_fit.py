@@ -87,3 +87,35 @@ def test_a_coarse_to_fine_fit_resumes_bit_for_bit_across_its_levels(tmp_path):
         assert stopped.value.brush.vdm.shape == (16, 16, 3)  # the brush so far at the final resolution
         resumed = vm.fit(tmp_path / "target.exr", out=out, resume=True, **options)
         assert np.array_equal(resumed.vdm, whole.vdm), stop_at
+
+
+def test_fit_may_look_from_below_the_plane_and_generate_may_not():
+    import pytest
+
+    from vdm_mitsuba.config import resolve_config
+    from vdm_mitsuba.errors import InputError
+
+    assert resolve_config("fit", "target.ply", elevation_min=-20.0).render.elevation[0] < 0
+    with pytest.raises(InputError, match="elevation_min = -20.0: expected at least 0 degrees for generate"):
+        resolve_config("generate", "a horn", elevation_min=-20.0)
+
+
+def test_the_sampled_surface_term_pulls_only_its_samples_and_repeats_per_seed():
+    import torch
+
+    from vdm_mitsuba.fitting import SurfaceMatch
+    from vdm_mitsuba.step import Step
+
+    rng = np.random.default_rng(0)
+    points, grid = rng.normal(size=(500, 3)).astype(np.float32), rng.normal(size=(400, 3)).astype(np.float32)
+
+    def gradient(samples, seed):
+        vertices = torch.from_numpy(grid).requires_grad_(True)
+        SurfaceMatch(points, samples)(Step(iteration=0, iterations=1, vertices=vertices,
+                                           generator=torch.Generator().manual_seed(seed))).backward()
+        return vertices.grad.numpy()
+
+    pulled = (gradient(30, 1) != 0).any(axis=1).sum()
+    assert 0 < pulled <= 60  # 30 drawn grid vertices, and the nearest ones of 30 drawn target points
+    assert (gradient(0, 1) != 0).any(axis=1).sum() > 300  # all of them: nearly every vertex is pulled
+    assert np.array_equal(gradient(30, 1), gradient(30, 1)) and not np.array_equal(gradient(30, 1), gradient(30, 2))

@@ -69,8 +69,12 @@ class RenderConfig:
     views: int = option(4, "--views", "cameras per iteration")
     fov: float = 45.0  # degrees
     radius: float = 2.8  # brush radii from the centre
-    elevation_min: float = 10.0  # degrees; the release's sample_view_obj (the paper's text says 0)
-    elevation_max: float = 60.0
+    # Degrees above the brush plane; the release's sample_view_obj (the paper's text says 0 to 60).
+    # Below 0 looks under overhangs past the plane's edge: for fit only, generate's guidance
+    # expects views from above.
+    elevation_min: float = option(10.0, "--elevation-min", "lowest camera elevation, degrees (negative: from "
+                                  "below the plane, fit only)")
+    elevation_max: float = option(60.0, "--elevation-max", "highest camera elevation, degrees")
     device: str = option("cpu", "--device", "cpu (Mitsuba llvm) or cuda (Mitsuba cuda)", ("cpu", "cuda"))
     normal_space: str = option("release", "--normal-space", "normal maps: release (the authors' first-view clip "
                                "space), camera (each view's) or world", NORMAL_SPACES)
@@ -83,8 +87,8 @@ class RenderConfig:
         _require(_number(self.radius) and self.radius > 1.5, "radius", self.radius,
                  "more than 1.5 brush radii (outside the brush)")
         _require(_number(self.elevation_min) and _number(self.elevation_max)
-                 and 0 <= self.elevation_min <= self.elevation_max < 90, "elevation_min/elevation_max",
-                 (self.elevation_min, self.elevation_max), "0 <= min <= max < 90 degrees")
+                 and -90 < self.elevation_min <= self.elevation_max < 90, "elevation_min/elevation_max",
+                 (self.elevation_min, self.elevation_max), "-90 < min <= max < 90 degrees")
         _require(self.device in ("cpu", "cuda"), "device", self.device, "'cpu' or 'cuda'")
         _require(self.normal_space in NORMAL_SPACES, "normal_space", self.normal_space, " or ".join(NORMAL_SPACES))
 
@@ -213,6 +217,9 @@ class RunConfig:
     guidance: GuidanceConfig | None = None
 
     def __post_init__(self):
+        if self.guidance is not None:  # the guidance's views are of a brush seen from above
+            _require(self.render.elevation_min >= 0, "elevation_min", self.render.elevation_min,
+                     "at least 0 degrees for generate (below the plane is for fit)")
         if self.guidance is not None and self.render.device == "cpu":
             _require(self.guidance.precision != "fp16", "precision", "fp16",
                      "bf16 or fp32 on the CPU (fp16 is for --device cuda)")
