@@ -274,9 +274,14 @@ COMMAND_SECTIONS = {"generate": ("grid", "render", "optim", "guidance"), "fit": 
 # fit converges in hundreds of steps on coarser renders, and compares its renders with the
 # target's, which brush-space face normals serve best; lambda 7.5 on the cot a + cot b
 # Laplacian is the preconditioner it was tuned with (15 on half that scale: with 15, the
-# surface test's max distance grew from under 0.07 to 0.076). generate keeps the paper's.
-COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 1000, "lr": 0.03, "lam": 7.5},
-                            "render": {"resolution": 256, "normal_space": "world"}},
+# surface test's max distance grew from under 0.07 to 0.076). Coarse to fine from 32 px, a
+# fifth of the steps at the final grid, a sampled surface term and cameras from 10 degrees
+# below the plane reach deep overhangs in half the steps, and make 512 px affordable
+# (docs/fit.md). generate keeps the paper's.
+COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 500, "lr": 0.03, "lam": 7.5, "coarse_resolution": 32,
+                                      "final_share": 0.2},
+                            "render": {"resolution": 256, "normal_space": "world", "elevation_min": -10.0},
+                            "fit": {"surface_samples": 16384}},
                     "generate": {}}
 
 
