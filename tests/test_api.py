@@ -35,7 +35,9 @@ def test_every_cli_flag_is_a_keyword_with_the_clis_default():
             shown = signature.parameters[option.keyword].default
             assert shown == ((not option.default) if option.invert else option.default), option
     assert inspect.signature(vm.generate).parameters["lam"].default == 15.0
-    assert inspect.signature(vm.fit).parameters["iterations"].default == 1000  # fit's own default
+    assert inspect.signature(vm.fit).parameters["iterations"].default == 500  # fit's own defaults
+    assert inspect.signature(vm.fit).parameters["coarse_res"].default == 32
+    assert inspect.signature(vm.generate).parameters["coarse_res"].default == 0  # off for generate
 
 
 def test_unknown_keyword_is_a_type_error_naming_it(tiny_model):
@@ -143,8 +145,8 @@ def test_toml_round_trip_of_every_field_with_hard_prompts(tmp_path):
     hard = 'A "horn"++ \\of a\ndeer, ÿ 鹿 🦌\ttab'
     config = RunConfig(GridConfig(64, "spike", "text2vdm", "m a\\sk.png", 0.5),
                        RenderConfig(128, 3, 40.0, 3.0, 5.0, 50.0, "cuda", "camera"),
-                       OptimConfig(7, 0.01, 3.5, "combinatorial", 0.8, 10, 5.0, 3, 0.25),
-                       FitConfig('t"arget.ply', "surface", 2.0, "bake"),
+                       OptimConfig(7, 0.01, 3.5, "combinatorial", 0.8, 10, 5.0, 3, 0.25, 16, 0.3),
+                       FitConfig('t"arget.ply', "surface", 2.0, "bake", 100),
                        GuidanceConfig(hard, "csd", "some\\model", 7.5, False, "bad\nthings", "fp16"))
     for section in ("grid", "render", "optim", "fit", "guidance"):  # every field differs from its default
         part = getattr(config, section)

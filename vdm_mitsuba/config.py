@@ -109,15 +109,15 @@ class OptimConfig:
     lr_decay: float = 0.9
     lr_decay_every: int = 500
     grad_clip: float = 20.0  # max gradient norm on u
-    coarse_resolution: int = option(0, "--coarse-res", "coarse to fine: start on --resolution halved as often as "
-                                    "it stays at least this, doubling it level by level (0 = off)")
-    final_share: float = option(0.5, "--final-share", "with --coarse-res, the fraction of the iterations run "
-                                "at the final resolution (the coarser levels share the rest)")
     seed: int = option(201, "--seed", "random seed (the authors')")
     # Baseline, not the method: weight W of W * sum_i |(L (v - v0))_i|^2 added to the loss, L the
     # Laplacian above, v0 the initial grid (vdm_mitsuba.regularize); meant with lam = 0. 0 = off.
     laplacian_reg: float = option(0.0, "--laplacian-reg", "add W * sum |L (v - v0)|^2 to the loss: the "
                                   "regularised baseline, with --lambda 0 (0 = off)")
+    coarse_resolution: int = option(0, "--coarse-res", "coarse to fine: start on --resolution halved as often as "
+                                    "it stays at least this, doubling it level by level (0 = off)")
+    final_share: float = option(0.5, "--final-share", "with --coarse-res, the fraction of the iterations run "
+                                "at the final resolution (the coarser levels share the rest)")
 
     def __post_init__(self):
         _require(isinstance(self.iterations, int) and self.iterations >= 1, "iterations", self.iterations,
@@ -155,10 +155,10 @@ class FitConfig:
     target: str = ""
     match: str = option("both", "--match", "match the target's normal maps, its surface, or both", MATCHES)
     surface_weight: float = 1.0
-    surface_samples: int = option(0, "--surface-samples", "grid vertices and target points the surface term "
-                                  "draws per iteration, each way (0 = all)")
     method: str = option("auto", "--method", "bake (exact, from the mesh's UVs), optimise, or auto: bake when the "
                          "UVs allow it", FIT_METHODS)
+    surface_samples: int = option(0, "--surface-samples", "grid vertices and target points the surface term "
+                                  "draws per iteration, each way (0 = all)")
 
     def __post_init__(self):
         _require(isinstance(self.target, str), "target", self.target, "a file path")
