@@ -8,7 +8,7 @@ from vdm_mitsuba.config import OptimConfig, RenderConfig
 from vdm_mitsuba.errors import NonFiniteGradients
 from vdm_mitsuba.grid import grid_faces, rest_positions
 from vdm_mitsuba.laplacian import mesh_laplacian
-from vdm_mitsuba.loop import Level, Optimisation, coarse_to_fine
+from vdm_mitsuba.loop import Level, Optimisation, Schedule, coarse_to_fine
 from vdm_mitsuba.vdm import pixel_positions
 
 RES = 16
@@ -163,3 +163,19 @@ def test_coarse_to_fine_levels_double_the_grid_and_split_the_iterations():
     assert coarse_to_fine(512, 256, 1000, 64, 0.25) == [Level(64, 128, 250), Level(128, 256, 500),
                                                         Level(256, 256, 750), Level(512, 256, 1000)]
     assert coarse_to_fine(100, 64, 10, 40, 0.5) == [Level(50, 64, 5), Level(100, 64, 10)]  # not below 40
+
+
+def test_a_short_schedule_passes_over_its_empty_levels_to_the_final_grid():
+    levels = coarse_to_fine(64, 16, 2, 8, 0.5)
+    assert [level.end for level in levels] == [0, 1, 1, 2], "the 8 and 32 px levels get no iteration"
+
+    def make_level(level, vertices0, start):
+        laplacian = mesh_laplacian("cotangent", rest_positions(level.resolution), grid_faces(level.resolution))
+        return Optimisation(vertices0, level.resolution, pull_up, OptimConfig(iterations=2, lr=0.01),
+                            RenderConfig(resolution=level.render_resolution, views=1), laplacian, start=start,
+                            end=level.end)
+
+    run = Schedule(levels, make_level, rest_positions(8))
+    run.run()
+    assert run.iteration == 2 and run.level == 3 and run.vdm().shape == (64, 64, 3)
+    assert run.vdm()[..., 2].max() > 0  # it moved

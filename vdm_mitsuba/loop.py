@@ -220,9 +220,11 @@ class Schedule:
         return getattr(self.stage, name)
 
     def step(self) -> float:
-        """One iteration of the current level, moving to the next first when this one has ended."""
-        if self.stage.iteration >= self.stage.end and self.level + 1 < len(self.levels):
-            self._enter(self.level + 1, vdm_to_vertices(resample(self.stage.vdm(), self.levels[self.level + 1].resolution)))
+        """One iteration of the current level, moving on first past the levels that have ended
+        (a short run's coarse levels may have no iterations at all)."""
+        while self.stage.iteration >= self.stage.end and self.level + 1 < len(self.levels):
+            finer = self.levels[self.level + 1].resolution
+            self._enter(self.level + 1, vdm_to_vertices(resample(self.stage.vdm(), finer)))
         return self.stage.step()
 
     def _enter(self, level: int, vertices0: np.ndarray) -> None:
