@@ -14,7 +14,9 @@ overrides the count for a quick run):
   region: the pixels whose target displacement exceeds 0.02 radii;
 - the result's self-intersecting faces (vdm_mitsuba.metrics, the paper's measure), in %;
 - the wall time of the whole job.
-A route the target does not allow (a bake without UVs) is reported with the reason.
+A route the target does not allow (a bake without UVs) is reported with the reason. The
+``previous`` route at 512 px runs 1000 full-resolution steps with the full surface term: half
+an hour or more per target on 2 cores (docs/fit.md); leave it out with ``--routes``.
 """
 import argparse
 import json
