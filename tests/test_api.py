@@ -169,3 +169,12 @@ def test_newline_prompt_brush_resumes_and_evaluates(guide, tmp_path):
     assert RunConfig.load(tmp_path / "n.toml").guidance.prompt == "A horn\nof a deer"
     assert vm.Brush.load(tmp_path / "n.exr").prompt == brush.prompt
     assert main(["eval", str(tmp_path / "n.exr"), "--no-clip", "--out", str(tmp_path / "r")]) == 0
+
+
+def test_generate_runs_coarse_to_fine_when_asked(guide):
+    """The loop's schedule is generate's too (its guidance sees each level's renders)."""
+    seen = []
+    brush = vm.generate("a horn", guide=guide, iterations=4, coarse_res=8,
+                        callback=lambda i, loss, b: seen.append(b.vdm.shape), **SMALL)
+    assert brush.vdm.shape == (16, 16, 3) and seen == [(16, 16, 3)] * 4
+    assert not np.array_equal(brush.vdm, vm.generate("a horn", guide=guide, iterations=4, **SMALL).vdm)
