@@ -68,3 +68,53 @@ def test_fit_on_a_mesh_uses_its_surface(tmp_path):
     write_ply(tmp_path / "bump.ply", vdm_to_vertices(target), grid_faces(48))
     fitted = fit(tmp_path, tmp_path / "bump.ply", "surface", iterations=300, lr=0.03, views=2)
     assert fitted["mean"] < 0.003 and fitted["max"] < 0.07, fitted
+
+
+def test_a_coarse_to_fine_fit_resumes_bit_for_bit_across_its_levels(tmp_path):
+    import pytest
+
+    import vdm_mitsuba as vm
+
+    write_exr(tmp_path / "target.exr", leaning_bump(16))
+    options = dict(resolution=16, render_res=16, views=1, iterations=6, coarse_res=8)  # levels: 8 to 3, 16 to 6
+    whole = vm.fit(tmp_path / "target.exr", **options)
+    assert not np.array_equal(whole.vdm, vm.fit(tmp_path / "target.exr", **{**options, "coarse_res": 0}).vdm)
+    for stop_at in (2, 3, 4):  # inside the coarse level, at its end, inside the final one
+        out = tmp_path / f"stopped_{stop_at}.exr"
+        with pytest.raises(vm.Interrupted) as stopped:
+            vm.fit(tmp_path / "target.exr", out=out, callback=lambda i, loss, brush, stop_at=stop_at: i < stop_at, **options)
+        assert stopped.value.brush.vdm.shape == (16, 16, 3)  # the brush so far at the final resolution
+        resumed = vm.fit(tmp_path / "target.exr", out=out, resume=True, **options)
+        assert np.array_equal(resumed.vdm, whole.vdm), stop_at
+
+
+def test_fit_may_look_from_below_the_plane_and_generate_may_not():
+    import pytest
+
+    from vdm_mitsuba.config import resolve_config
+    from vdm_mitsuba.errors import InputError
+
+    assert resolve_config("fit", "target.ply", elevation_min=-20.0).render.elevation[0] < 0
+    with pytest.raises(InputError, match="elevation_min = -20.0: expected at least 0 degrees for generate"):
+        resolve_config("generate", "a horn", elevation_min=-20.0)
+
+
+def test_the_sampled_surface_term_pulls_only_its_samples_and_repeats_per_seed():
+    import torch
+
+    from vdm_mitsuba.fitting import SurfaceMatch
+    from vdm_mitsuba.step import Step
+
+    rng = np.random.default_rng(0)
+    points, grid = rng.normal(size=(500, 3)).astype(np.float32), rng.normal(size=(400, 3)).astype(np.float32)
+
+    def gradient(samples, seed):
+        vertices = torch.from_numpy(grid).requires_grad_(True)
+        SurfaceMatch(points, samples)(Step(iteration=0, iterations=1, vertices=vertices,
+                                           generator=torch.Generator().manual_seed(seed))).backward()
+        return vertices.grad.numpy()
+
+    pulled = (gradient(30, 1) != 0).any(axis=1).sum()
+    assert 0 < pulled <= 60  # 30 drawn grid vertices, and the nearest ones of 30 drawn target points
+    assert (gradient(0, 1) != 0).any(axis=1).sum() > 300  # all of them: nearly every vertex is pulled
+    assert np.array_equal(gradient(30, 1), gradient(30, 1)) and not np.array_equal(gradient(30, 1), gradient(30, 2))

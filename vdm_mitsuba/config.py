@@ -26,9 +26,6 @@ LAPLACIANS = ("cotangent", "combinatorial")
 # The normal maps' space (vdm_mitsuba.render): the release's first-view clip space, each view's
 # camera frame, or brush (world) space.
 NORMAL_SPACES = ("release", "camera", "world")
-# The normal maps' space (vdm_mitsuba.render): the release's first-view clip space, each view's
-# camera frame, or brush (world) space.
-NORMAL_SPACES = ("release", "camera", "world")
 
 
 def option(default, flag: str, help: str, choices: tuple = None, invert: bool = False):
@@ -72,8 +69,12 @@ class RenderConfig:
     views: int = option(4, "--views", "cameras per iteration")
     fov: float = 45.0  # degrees
     radius: float = 2.8  # brush radii from the centre
-    elevation_min: float = 10.0  # degrees; the release's sample_view_obj (the paper's text says 0)
-    elevation_max: float = 60.0
+    # Degrees above the brush plane; the release's sample_view_obj (the paper's text says 0 to 60).
+    # Below 0 looks under overhangs past the plane's edge: for fit only, generate's guidance
+    # expects views from above.
+    elevation_min: float = option(10.0, "--elevation-min", "lowest camera elevation, degrees (negative: from "
+                                  "below the plane, fit only)")
+    elevation_max: float = option(60.0, "--elevation-max", "highest camera elevation, degrees")
     device: str = option("cpu", "--device", "cpu (Mitsuba llvm) or cuda (Mitsuba cuda)", ("cpu", "cuda"))
     normal_space: str = option("release", "--normal-space", "normal maps: release (the authors' first-view clip "
                                "space), camera (each view's) or world", NORMAL_SPACES)
@@ -86,8 +87,8 @@ class RenderConfig:
         _require(_number(self.radius) and self.radius > 1.5, "radius", self.radius,
                  "more than 1.5 brush radii (outside the brush)")
         _require(_number(self.elevation_min) and _number(self.elevation_max)
-                 and 0 <= self.elevation_min <= self.elevation_max < 90, "elevation_min/elevation_max",
-                 (self.elevation_min, self.elevation_max), "0 <= min <= max < 90 degrees")
+                 and -90 < self.elevation_min <= self.elevation_max < 90, "elevation_min/elevation_max",
+                 (self.elevation_min, self.elevation_max), "-90 < min <= max < 90 degrees")
         _require(self.device in ("cpu", "cuda"), "device", self.device, "'cpu' or 'cuda'")
         _require(self.normal_space in NORMAL_SPACES, "normal_space", self.normal_space, " or ".join(NORMAL_SPACES))
 
@@ -113,6 +114,10 @@ class OptimConfig:
     # Laplacian above, v0 the initial grid (vdm_mitsuba.regularize); meant with lam = 0. 0 = off.
     laplacian_reg: float = option(0.0, "--laplacian-reg", "add W * sum |L (v - v0)|^2 to the loss: the "
                                   "regularised baseline, with --lambda 0 (0 = off)")
+    coarse_resolution: int = option(0, "--coarse-res", "coarse to fine: start on --resolution halved as often as "
+                                    "it stays at least this, doubling it level by level (0 = off)")
+    final_share: float = option(0.5, "--final-share", "with --coarse-res, the fraction of the iterations run "
+                                "at the final resolution (the coarser levels share the rest)")
 
     def __post_init__(self):
         _require(isinstance(self.iterations, int) and self.iterations >= 1, "iterations", self.iterations,
@@ -124,6 +129,11 @@ class OptimConfig:
         _require(isinstance(self.lr_decay_every, int) and self.lr_decay_every >= 1, "lr_decay_every",
                  self.lr_decay_every, "at least 1")
         _require(_number(self.grad_clip) and self.grad_clip > 0, "grad_clip", self.grad_clip, "a positive norm")
+        _require(isinstance(self.coarse_resolution, int) and (self.coarse_resolution == 0
+                 or self.coarse_resolution >= MIN_RESOLUTION), "coarse_resolution", self.coarse_resolution,
+                 f"0 (off) or a grid resolution of at least {MIN_RESOLUTION}")
+        _require(_number(self.final_share) and 0 < self.final_share <= 1, "final_share", self.final_share,
+                 "a fraction in (0, 1]")
         _require(isinstance(self.seed, int), "seed", self.seed, "an integer")
         _require(_number(self.laplacian_reg) and self.laplacian_reg >= 0, "laplacian_reg", self.laplacian_reg,
                  "a non-negative weight")
@@ -147,6 +157,8 @@ class FitConfig:
     surface_weight: float = 1.0
     method: str = option("auto", "--method", "bake (exact, from the mesh's UVs), optimise, or auto: bake when the "
                          "UVs allow it", FIT_METHODS)
+    surface_samples: int = option(0, "--surface-samples", "grid vertices and target points the surface term "
+                                  "draws per iteration, each way (0 = all)")
 
     def __post_init__(self):
         _require(isinstance(self.target, str), "target", self.target, "a file path")
@@ -154,6 +166,8 @@ class FitConfig:
         _require(self.match in MATCHES, "match", self.match, "normals, surface or both")
         _require(_number(self.surface_weight) and self.surface_weight >= 0, "surface_weight", self.surface_weight,
                  "a non-negative weight")
+        _require(isinstance(self.surface_samples, int) and self.surface_samples >= 0, "surface_samples",
+                 self.surface_samples, "0 (all) or a positive count")
 
 
 @dataclass(frozen=True)
@@ -203,6 +217,9 @@ class RunConfig:
     guidance: GuidanceConfig | None = None
 
     def __post_init__(self):
+        if self.guidance is not None:  # the guidance's views are of a brush seen from above
+            _require(self.render.elevation_min >= 0, "elevation_min", self.render.elevation_min,
+                     "at least 0 degrees for generate (below the plane is for fit)")
         if self.guidance is not None and self.render.device == "cpu":
             _require(self.guidance.precision != "fp16", "precision", "fp16",
                      "bf16 or fp32 on the CPU (fp16 is for --device cuda)")
@@ -257,9 +274,14 @@ COMMAND_SECTIONS = {"generate": ("grid", "render", "optim", "guidance"), "fit": 
 # fit converges in hundreds of steps on coarser renders, and compares its renders with the
 # target's, which brush-space face normals serve best; lambda 7.5 on the cot a + cot b
 # Laplacian is the preconditioner it was tuned with (15 on half that scale: with 15, the
-# surface test's max distance grew from under 0.07 to 0.076). generate keeps the paper's.
-COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 1000, "lr": 0.03, "lam": 7.5},
-                            "render": {"resolution": 256, "normal_space": "world"}},
+# surface test's max distance grew from under 0.07 to 0.076). Coarse to fine from 32 px, a
+# fifth of the steps at the final grid, a sampled surface term and cameras from 10 degrees
+# below the plane reach deep overhangs in half the steps, and make 512 px affordable
+# (docs/fit.md). generate keeps the paper's.
+COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 500, "lr": 0.03, "lam": 7.5, "coarse_resolution": 32,
+                                      "final_share": 0.2},
+                            "render": {"resolution": 256, "normal_space": "world", "elevation_min": -10.0},
+                            "fit": {"surface_samples": 16384}},
                     "generate": {}}
 
 
