@@ -228,26 +228,27 @@ def test_page_paints_a_shape_and_mask_runs_and_the_cli_reproduces_it(server, bro
 
 
 def test_stop_resume_and_a_second_tab_sees_the_queue(server, browser, tmp_path):
+    TOTAL = 200  # iterations: enough that an idle machine is still running when Stop is clicked
     page = open_page(browser, server.url)
     page.fill("#prompt textarea", "a dragon scale")
     open_settings(page)
-    fill_settings(page, iterations=60, snapshot_every=5, **SMALL)
+    fill_settings(page, iterations=TOTAL, snapshot_every=5, **SMALL)
     page.click("#run-generate")
     page.wait_for_function("document.querySelector('#progress').innerText.includes('running')", timeout=60_000)
     folder = latest_run(server.out)
     other = open_page(browser, server.url)  # a second tab: the same runs, from the server
     other.wait_for_function(f"document.querySelector('#queue').innerText.includes({json.dumps(folder.name)})")
-    page.wait_for_function("/running \\d+\\/60/.test(document.querySelector('#progress').innerText) && "
-                           "parseInt(document.querySelector('#progress').innerText.match(/(\\d+)\\/60/)[1]) > 6",
+    page.wait_for_function(f"/running \\d+\\/{TOTAL}/.test(document.querySelector('#progress').innerText) && "
+                           f"parseInt(document.querySelector('#progress').innerText.match(/(\\d+)\\/{TOTAL}/)[1]) > 6",
                            timeout=180_000)  # a busy 2-core machine takes its time
     page.click("#stop")
     state = wait_state(folder, ["interrupted"])
-    assert 0 < state["iteration"] < 60 and (folder / "brush.checkpoint.npz").is_file()
+    assert 0 < state["iteration"] < TOTAL and (folder / "brush.checkpoint.npz").is_file()
     assert not (folder / "brush.exr").exists()
     page.wait_for_function("document.querySelector('#progress').innerText.includes('interrupted')")
     shot(page, "studio_stopped")
     page.click("#resume")
-    wait_state(folder, ["done"])
+    wait_state(folder, ["done"], timeout=600.0)
     assert not (folder / "brush.checkpoint.npz").exists()
     other.wait_for_function("document.querySelector('#queue').innerText.includes('done')")
     whole = cli_generate(folder / "brush.toml", tmp_path / "whole.exr")  # never stopped
