@@ -63,6 +63,16 @@ def load_guide(model: str = DEFAULT_MODEL, *, device: str = "cpu", precision: st
     return Guide(components, str(model), device, precision, guidance)
 
 
+def cached_guide(config: RunConfig, cache: dict) -> Guide:
+    """The guide for ``config``'s model, device and precision, loaded once and kept in ``cache``
+    (a batch worker's or the studio's) for the runs after."""
+    g = config.guidance
+    key = (g.model, config.render.device, g.precision)
+    if key not in cache:
+        cache[key] = load_guide(g.model, device=config.render.device, precision=g.precision)
+    return cache[key]
+
+
 def _outputs(out, half, snapshot_every, checkpoint, resume) -> Outputs:
     return Outputs(None if out is None else Path(out), half, snapshot_every,
                    None if checkpoint is None else Path(checkpoint), resume)
@@ -205,4 +215,4 @@ def _with_options(function, command: str):
 _with_options(generate, "generate")
 _with_options(fit, "fit")
 
-__all__ = ["Brush", "Guide", "fit", "fit_from_config", "generate", "generate_from_config", "load_guide"]
+__all__ = ["Brush", "Guide", "cached_guide", "fit", "fit_from_config", "generate", "generate_from_config", "load_guide"]

@@ -249,13 +249,9 @@ _GUIDES = {}  # in a worker process: (model, device, precision) -> the Guide its
 
 
 def _worker_guide(config: RunConfig):
-    from .api import load_guide
+    from .api import cached_guide
 
-    g = config.guidance
-    key = (g.model, config.render.device, g.precision)
-    if key not in _GUIDES:
-        _GUIDES[key] = load_guide(g.model, device=config.render.device, precision=g.precision)
-    return _GUIDES[key]
+    return cached_guide(config, _GUIDES)
 
 
 def _brush_task(entry: Entry, config: RunConfig, folder: str, half: bool, snapshot_every: int) -> dict:

@@ -183,14 +183,6 @@ class RunQueue:
         run.save()
         self._lock.notify_all()
 
-    def _guide(self, config: RunConfig) -> api.Guide:
-        """A loaded model per (model, device, precision), kept for the next runs."""
-        g = config.guidance
-        key = (g.model, config.render.device, g.precision)
-        if key not in self._guides:
-            self._guides[key] = api.load_guide(g.model, device=config.render.device, precision=g.precision)
-        return self._guides[key]
-
     def _work(self) -> None:
         while (run_id := self._pending.get()) is not None:
             with self._lock:
@@ -217,7 +209,7 @@ class RunQueue:
         try:
             config = run.config()
             if run.command == "generate":
-                brush = api.generate_from_config(config, run.outputs, self._guide(config), progress)
+                brush = api.generate_from_config(config, run.outputs, api.cached_guide(config, self._guides), progress)
                 message = ""
             else:
                 brush = api.fit_from_config(config, run.outputs, progress)

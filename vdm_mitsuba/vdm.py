@@ -27,12 +27,6 @@ def check_vdm(vdm: np.ndarray, name: str = "VDM") -> np.ndarray:
     return vdm
 
 
-def check_resolution(resolution: int, name: str = "--resolution") -> int:
-    if int(resolution) != resolution or resolution < MIN_RESOLUTION:
-        raise InputError(f"{name} {resolution}: expected an integer of at least {MIN_RESOLUTION}")
-    return int(resolution)
-
-
 def pixel_positions(resolution: int) -> np.ndarray:
     """(R, R, 2) brush-plane (x, y) of each pixel centre, in radii."""
     c = (2 * np.arange(resolution) + 1) / resolution

@@ -18,4 +18,4 @@ def number(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
-TYPES = {int: integer, float: number, str: str, "int": integer, "float": number, "str": str}
+TYPES = {int: integer, float: number, str: str}  # by a run option's field type
