@@ -118,3 +118,28 @@ def test_the_sampled_surface_term_pulls_only_its_samples_and_repeats_per_seed():
     assert 0 < pulled <= 60  # 30 drawn grid vertices, and the nearest ones of 30 drawn target points
     assert (gradient(0, 1) != 0).any(axis=1).sum() > 300  # all of them: nearly every vertex is pulled
     assert np.array_equal(gradient(30, 1), gradient(30, 1)) and not np.array_equal(gradient(30, 1), gradient(30, 2))
+
+
+def test_the_surface_term_repeats_bit_for_bit_where_many_points_share_a_vertex():
+    import torch
+
+    from vdm_mitsuba.fitting import SurfaceMatch
+    from vdm_mitsuba.step import Step
+
+    rng = np.random.default_rng(0)
+    points, grid = rng.normal(size=(40000, 3)).astype(np.float32), rng.normal(size=(2000, 3)).astype(np.float32)
+    term = SurfaceMatch(points)
+
+    def loss_and_gradient():
+        vertices = torch.from_numpy(grid).requires_grad_(True)
+        loss = term(Step(iteration=0, iterations=1, vertices=vertices, generator=torch.Generator().manual_seed(0)))
+        loss.backward()
+        return float(loss.detach()), vertices.grad.numpy()
+
+    first = loss_and_gradient()
+    assert all(np.array_equal(first[1], loss_and_gradient()[1]) for _ in range(10))
+    # the nearest-point sums, computed plainly
+    from scipy.spatial import cKDTree
+    to_target = ((grid - points[cKDTree(points).query(grid)[1]]) ** 2).sum(1).mean()
+    to_grid = ((points - grid[cKDTree(grid).query(points)[1]]) ** 2).sum(1).mean()
+    assert np.isclose(first[0], to_target + to_grid, rtol=1e-5)

@@ -151,8 +151,10 @@ class SurfaceMatch:
         _, to_target = self.tree.query(current[grid], workers=-1)
         _, to_grid = cKDTree(current).query(self.points_cpu[points], workers=-1)
         to_target, to_grid = (torch.from_numpy(i).to(v.device) for i in (to_target, to_grid))
+        # index_select, not v[to_grid]: many points share a nearest vertex, and the backward of
+        # plain indexing adds repeats with unordered atomics (a seeded run would not repeat)
         return (((v[grid] - self.points[to_target]) ** 2).sum(1).mean()
-                + ((v[to_grid] - self.points[points]) ** 2).sum(1).mean())
+                + ((v.index_select(0, to_grid) - self.points[points]) ** 2).sum(1).mean())
 
 
 class FitLoss:
