@@ -17,6 +17,7 @@ import pytest
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.config import RunConfig
 from vdm_mitsuba.files import read_exr, read_png, write_png
+from vdm_mitsuba.vdm import pixel_positions
 
 REPO = Path(__file__).resolve().parents[1]
 # screenshots of each part of the page (the ones in docs/ come from here)
@@ -80,22 +81,39 @@ def browser(tmp_path_factory):
 def open_page(browser, url):
     page = browser.new_page()
     page.goto(url)
-    page.wait_for_selector("#shape canvas")
-    page.wait_for_timeout(1500)  # the editor settles (its first input event) before strokes
+    page.wait_for_function("document.querySelector('#shape .count')?.textContent")  # its script has run
+    page.wait_for_timeout(1500)  # the page settles: without this wait one run never saw the 3D view answer
     return page
 
 
-def stroke(page, editor: str, points):
-    """Draws one stroke on ``editor``'s canvas through ``points`` (fractions of the canvas's image)."""
-    page.click(f"#{editor} button[aria-label='Brush']")
-    canvas = page.query_selector(f"#{editor} canvas").bounding_box()
-    side = min(canvas["width"], canvas["height"]) * 0.7  # the 256 px image, drawn at the editor's zoom
-    x0, y0 = canvas["x"] + canvas["width"] / 2 - side / 2, canvas["y"] + canvas["height"] / 2 - side / 2
+def drag(page, x0: float, y0: float, side: float, points):
+    """One mouse stroke through ``points``, fractions of the square of ``side`` px at (x0, y0)."""
     page.mouse.move(x0 + points[0][0] * side, y0 + points[0][1] * side)
     page.mouse.down()
     for x, y in points[1:]:
         page.mouse.move(x0 + x * side, y0 + y * side, steps=4)
     page.mouse.up()
+
+
+def stroke(page, points):
+    """Draws one stroke on the shape canvas through ``points`` (fractions of the canvas)."""
+    canvas = page.query_selector("#shape canvas").bounding_box()
+    drag(page, canvas["x"], canvas["y"], canvas["width"], points)
+
+
+def mask_stroke(page, points):
+    """Draws one stroke on the region mask's image editor through ``points`` (fractions of its image)."""
+    page.click("#mask button[aria-label='Brush']")
+    canvas = page.query_selector("#mask canvas").bounding_box()
+    side = min(canvas["width"], canvas["height"]) * 0.7  # the 256 px image, drawn at the editor's zoom
+    drag(page, canvas["x"] + canvas["width"] / 2 - side / 2, canvas["y"] + canvas["height"] / 2 - side / 2, side,
+         points)
+
+
+def shape_info(page, condition: str):
+    """Waits until the 3D view's caption meets ``condition`` (JavaScript of its ``text``); returns it."""
+    page.wait_for_function(f"(text => {condition})(document.querySelector('#shape-info').innerText)")
+    return page.inner_text("#shape-info")
 
 
 def set_number(page, elem_id: str, value):
@@ -112,6 +130,10 @@ def open_settings(page):
 def fill_settings(page, **values):
     for keyword, value in values.items():
         set_number(page, f"generate-{keyword}", value)
+    page.wait_for_timeout(300)
+    for keyword, value in values.items():  # a field filled while the accordion still mounted shows its default
+        if float(page.locator(f"#generate-{keyword} input").first.input_value()) != value:
+            set_number(page, f"generate-{keyword}", value)
 
 
 def latest_run(out: Path) -> Path:
@@ -143,27 +165,39 @@ def test_page_paints_a_shape_and_mask_runs_and_the_cli_reproduces_it(server, bro
     page = open_page(browser, server.url)
     glb_times = []
     page.on("response", lambda r: glb_times.append((time.monotonic(), r.url)) if r.url.endswith(".glb") else None)
-    stroke(page, "shape", [(0.2, 0.2), (0.25, 0.25)])  # warm up: the viewer loads its shaders once
-    page.wait_for_function("/height up to 0\\.[1-9]/.test(document.querySelector('#shape-info').innerText)")
+    raised, flat = "/height up to 0\\.[1-9]/.test(text)", "text.includes('height up to 0 radii')"
+    stroke(page, [(0.2, 0.2), (0.25, 0.25)])  # warm up: the viewer loads its shaders once
+    shape_info(page, raised)
     page.click("#shape button[aria-label='Undo']")
-    page.wait_for_function("document.querySelector('#shape-info').innerText.includes('height up to 0 radii')")
-    stroke(page, "shape", [(0.35, 0.5), (0.5, 0.45), (0.65, 0.5)])
-    drawn = time.monotonic()
-    page.wait_for_function("/height up to 0\\.[1-9]/.test(document.querySelector('#shape-info').innerText)")
-    answered = time.monotonic()
-    preview = page.inner_text("#shape-info").split("preview")[-1].strip()  # the first 8 hex of its GLB name
-    while not any(preview in url for _, url in glb_times) and time.monotonic() < answered + 5:
-        page.wait_for_timeout(20)
-    fetched = [t for t, url in glb_times if preview in url]
-    assert fetched, "the 3D view fetched no mesh after the stroke"
-    delay = fetched[0] - drawn
+    shape_info(page, flat)
+    page.click("#shape button[aria-label='Redo']")
+    shape_info(page, raised)
+    page.click("#shape button[aria-label='Clear']")
+    shape_info(page, flat)
+    delays = []
+    for bend in (0.45, 0.44, 0.46):  # the same stroke three times: paint over paint, the same height
+        before = page.inner_text("#shape-info").split("preview")[-1].strip()  # the first 8 hex of its GLB name
+        stroke(page, [(0.35, 0.5), (0.5, bend), (0.65, 0.5)])
+        drawn = time.monotonic()
+        preview = shape_info(page, f"{raised} && !text.includes({json.dumps(before)})").split("preview")[-1].strip()
+        answered = time.monotonic()
+        while not any(preview in url for _, url in glb_times) and time.monotonic() < answered + 5:
+            page.wait_for_timeout(10)
+        fetched = [t for t, url in glb_times if preview in url]
+        assert fetched, "the 3D view fetched no mesh after the stroke"
+        delays.append((answered - drawn, fetched[0] - drawn))
     with capsys.disabled():  # shown in the quiet default run too
-        print(f"\nstroke to 3D view ({128} px preview): the server's answer {answered - drawn:.3f} s, "
-              f"the mesh fetched by the viewer {delay:.3f} s after mouse-up")
-    # The issue asks for 0.5 s; on this shared 2-core machine Gradio's ImageEditor alone takes 1-3 s
-    # to export and upload its layers after a stroke (the preview's own work is about 0.1 s), so
-    # this bounds what the page achieves rather than the goal (see docs/studio.md).
-    assert delay < 6.0
+        print(f"\nstroke to 3D view ({128} px preview), three strokes: the server's answer "
+              f"{', '.join(f'{a:.3f}' for a, _ in delays)} s, the mesh fetched by the viewer "
+              f"{', '.join(f'{d:.3f}' for _, d in delays)} s after mouse-up")
+    # The issue's goal, for the middle of three strokes: on this shared 2-core machine one stroke in
+    # twenty took up to 0.28 s at load 3 (median 0.08 s), so a single slow one is not a failure.
+    assert sorted(d for _, d in delays)[1] < 0.5, delays
+    page.fill("#shape input[name=size]", "40")  # the next stroke's: a wide hard eraser
+    page.fill("#shape input[name=softness]", "0")
+    page.click("#shape button[aria-label='Erase']")
+    stroke(page, [(0.6, 0.5), (0.7, 0.5)])  # rubs out the stroke's right end
+    page.click("#shape button[aria-label='Erase']")
     set_number(page, "lean-amount", 0.6)
     set_number(page, "lean-direction", 0)
     page.wait_for_timeout(800)
@@ -173,7 +207,7 @@ def test_page_paints_a_shape_and_mask_runs_and_the_cli_reproduces_it(server, bro
     page.get_by_role("tab", name="Region mask").click()
     page.wait_for_selector("#mask canvas")
     page.wait_for_timeout(800)
-    stroke(page, "mask", [(0.3, 0.5), (0.7, 0.5)])
+    mask_stroke(page, [(0.3, 0.5), (0.7, 0.5)])
     page.click("#ratio-details")
     page.wait_for_timeout(800)
     shot(page, "studio_mask")
@@ -201,6 +235,8 @@ def test_page_paints_a_shape_and_mask_runs_and_the_cli_reproduces_it(server, bro
     assert "mask_ratio = 0.5" in config and 'prompt = "A horn++ of a deer"' in config, config
     init = read_exr(folder / "init.exr")
     assert init[..., 2].max() > 0.2 and np.abs(init[..., 0]).max() > 0.1  # the stroke, leaned towards +X
+    x = pixel_positions(init.shape[0])[..., 0]
+    assert init[..., 2][x > 0.2].max() < 0.25 * init[..., 2][x < -0.2].max()  # its right end erased
     assert np.allclose(init[..., 0], 0.6 * init[..., 2], atol=1e-6)
     mask = read_png(folder / "mask.png")
     assert 0 < mask.mean() < 0.5

@@ -1,36 +1,94 @@
 """Initial shapes and region masks painted by hand (the paper's supplementary, "Interface Design
 for Shape Control": the artist draws the VDM that initialises the base mesh).
 
-A painting is an RGBA layer (H, W, 4) uint8 as an image editor returns it: where it is opaque,
-its brightness is the height, so white paints full strength and grey less; an erased pixel is
-transparent and adds nothing. The lean shears the volume sideways in proportion to its height,
-which is what gives horns, ears and wings their direction.
+A shape is a list of strokes as the studio's canvas sends them; each raises the height by its own
+strength and softness (what the sliders said when it was drawn), or erases. A mask is an RGBA
+layer (H, W, 4) uint8 as an image editor returns it. The lean shears the volume sideways in
+proportion to its height, which is what gives horns, ears and wings their direction.
 """
+import functools
+import json
+import math
+
 import numpy as np
 from scipy.ndimage import gaussian_filter
 
 from .errors import InputError
 from .vdm import check_vdm, resample, zero_border
 
-
-def _check_layer(layer: np.ndarray, name: str) -> np.ndarray:
-    layer = np.asarray(layer)
-    if layer.ndim != 3 or layer.shape[2] != 4:
-        raise InputError(f"{name}: expected an RGBA painting (H, W, 4), got shape {layer.shape}")
-    if layer.shape[0] != layer.shape[1]:
-        raise InputError(f"{name}: expected a square painting like the VDM grid, got {layer.shape[1]}x{layer.shape[0]}")
-    return layer
+STROKE_KEYS = {"points", "size", "strength", "softness", "erase"}
 
 
-def painted_height(layer: np.ndarray) -> np.ndarray:
-    """(H, W) float32 in [0, 1]: coverage (alpha) times brightness (mean of R, G, B) of a layer."""
-    layer = _check_layer(layer, "shape painting").astype(np.float32) / 255
-    return (layer[..., 3] * layer[..., :3].mean(axis=-1)).astype(np.float32)
+def _check_stroke(stroke, index: int) -> None:
+    name = f"stroke {index}"
+    if not isinstance(stroke, dict) or set(stroke) != STROKE_KEYS:
+        raise InputError(f"{name}: expected an object with keys {sorted(STROKE_KEYS)}, got {stroke!r:.80}")
+    points = np.asarray(stroke["points"], dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 2 or len(points) == 0 or not np.isfinite(points).all():
+        raise InputError(f"{name}: expected points as a non-empty list of [x, y] canvas fractions")
+    for key in ("size", "strength", "softness"):
+        value = stroke[key]
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise InputError(f"{name}: {key} {value!r}: expected a non-negative number")
+    if not isinstance(stroke["erase"], bool):
+        raise InputError(f"{name}: erase {stroke['erase']!r}: expected true or false")
+
+
+def _coverage(points: np.ndarray, radius: float, size: int) -> np.ndarray:
+    """(size, size) 1 where a pixel centre lies within ``radius`` of the polyline ``points``
+    (canvas fractions), computed on the stroke's bounding box only."""
+    cover = np.zeros((size, size), np.float32)
+    low = np.clip(np.floor((points.min(axis=0) - radius) * size).astype(int), 0, size)
+    high = np.clip(np.ceil((points.max(axis=0) + radius) * size).astype(int) + 1, 0, size)
+    v, u = np.meshgrid((np.arange(low[1], high[1]) + 0.5) / size, (np.arange(low[0], high[0]) + 0.5) / size,
+                       indexing="ij")
+    pixels = np.stack([u, v], axis=-1)
+    near = np.linalg.norm(pixels - points[0], axis=-1) <= radius  # a single click is a dot
+    for a, b in zip(points[:-1], points[1:], strict=True):
+        ab = b - a
+        t = np.clip((pixels - a) @ ab / max(ab @ ab, 1e-12), 0, 1)
+        near |= np.linalg.norm(pixels - a - t[..., None] * ab, axis=-1) <= radius
+    cover[low[1]:high[1], low[0]:high[0]] = near
+    return cover
+
+
+@functools.lru_cache(maxsize=128)  # the page re-sends every stroke after each one: only the new one is drawn
+def _softened(shape_json: str, size: int) -> np.ndarray:
+    """(size, size) read-only coverage of the stroke ``shape_json`` ([points, size, softness]) softened."""
+    points, width, softness = json.loads(shape_json)
+    cover = soften(_coverage(np.asarray(points, np.float64), width / 2, size), softness)
+    cover.flags.writeable = False  # shared by later calls
+    return cover
+
+
+def strokes_height(strokes: list, size: int) -> np.ndarray:
+    """(size, size) float32 height in brush radii of ``strokes`` painted in order on a canvas
+    spanning the brush's [-1, 1]^2 (row 0 at +Y). Each stroke is a dict: ``points`` [[x, y], ...]
+    in canvas fractions (x right, y down, 0..1), ``size`` its width in canvas fractions,
+    ``strength`` its height in radii, ``softness`` its blur in radii (``soften``), ``erase``. A
+    stroke's height is its coverage softened times its strength; painting keeps the higher of it
+    and what is there (a stroke over another does not pile up, as paint over paint), erasing
+    scales what is there by one minus the softened coverage."""
+    height = np.zeros((size, size), np.float32)
+    for index, stroke in enumerate(strokes):
+        _check_stroke(stroke, index)
+        cover = _softened(json.dumps([stroke["points"], stroke["size"], stroke["softness"]]), size)
+        if stroke["erase"]:
+            height *= 1 - cover
+        else:
+            height = np.maximum(height, stroke["strength"] * cover)
+    return height
 
 
 def painted_mask(layer: np.ndarray) -> np.ndarray:
     """(H, W) float32 region mask: 1 where anything is painted (free to move), 0 elsewhere."""
-    return (_check_layer(layer, "mask painting")[..., 3] > 0).astype(np.float32)
+    layer = np.asarray(layer)
+    if layer.ndim != 3 or layer.shape[2] != 4:
+        raise InputError(f"mask painting: expected an RGBA painting (H, W, 4), got shape {layer.shape}")
+    if layer.shape[0] != layer.shape[1]:
+        raise InputError(f"mask painting: expected a square painting like the VDM grid, got "
+                         f"{layer.shape[1]}x{layer.shape[0]}")
+    return (layer[..., 3] > 0).astype(np.float32)
 
 
 def soften(height: np.ndarray, softness: float) -> np.ndarray:
@@ -53,14 +111,12 @@ def lean(vdm: np.ndarray, direction: float, amount: float) -> np.ndarray:
     return out
 
 
-def painted_vdm(height: np.ndarray, resolution: int, strength: float = 0.5, softness: float = 0.0,
-                direction: float = 0.0, amount: float = 0.0, base: np.ndarray | None = None) -> np.ndarray:
+def painted_vdm(height: np.ndarray, resolution: int, direction: float = 0.0, amount: float = 0.0,
+                base: np.ndarray | None = None) -> np.ndarray:
     """(R, R, 3) float32 initial VDM in brush radii (Blender's axes): ``base`` (an (R', R', 3) VDM,
-    resampled; zero if None) raised by the painted ``height`` (H, H) in [0, 1] times ``strength``
-    radii after ``soften``, then leaned by (``direction``, ``amount``), with a zero border."""
-    if not (np.isfinite(strength) and strength >= 0):
-        raise InputError(f"strength {strength!r}: expected a non-negative height in brush radii")
-    raised = np.repeat(soften(height, softness)[..., None] * strength, 3, axis=-1)
+    resampled; zero if None) raised by the painted ``height`` (H, H) in radii (``strokes_height``),
+    then leaned by (``direction``, ``amount``), with a zero border."""
+    raised = np.repeat(np.asarray(height, np.float32)[..., None], 3, axis=-1)
     vdm = resample(raised, resolution)
     vdm[..., :2] = 0
     if base is not None:

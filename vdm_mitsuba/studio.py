@@ -7,6 +7,7 @@ exactly as the CLI writes it (vdm_mitsuba.runs), and every tab of every browser 
 runs. ``generate`` and ``fit`` are also Gradio API endpoints (docs/studio.md).
 """
 import functools
+import json
 import os
 import shutil
 import uuid
@@ -20,6 +21,7 @@ import gradio as gr  # noqa: E402
 
 from .api import SNAPSHOT_EVERY  # noqa: E402
 from .brush import Brush  # noqa: E402
+from .canvas import CANVAS, MAX_STRENGTH, shape_canvas  # noqa: E402
 from .config import resolve_config, run_options  # noqa: E402
 from .errors import InputError  # noqa: E402
 from .files import atomic_path, write_exr, write_png  # noqa: E402
@@ -27,9 +29,8 @@ from .guidance.prompts import check_guidance_prompt, weighted_fragments  # noqa:
 from .jobs import Outputs  # noqa: E402
 from .meshes import write_glb  # noqa: E402
 from .runs import RunQueue  # noqa: E402
-from .shape import painted_height, painted_mask, painted_vdm  # noqa: E402
+from .shape import painted_mask, painted_vdm, strokes_height  # noqa: E402
 
-CANVAS = 256  # painting pixels per side (the painting spans the brush's [-1, 1]^2)
 PREVIEW_RESOLUTION = 128  # VDM pixels per side of the 3D view that follows the strokes
 MAX_UPLOAD = "64mb"
 SHAPE_FIELDS = ("init", "init_axes", "mask", "mask_ratio")  # grid options the shape and mask panels set
@@ -48,6 +49,17 @@ def prompt_weights(prompt: str, guidance: str) -> str:
     fragments = weighted_fragments(prompt) if guidance == "se-sds" else [(prompt, 1.0)]
     return "Weights: " + " · ".join(f"**{text}** ×{weight:.3g}" if weight != 1 else f"{text} ×1"
                                     for text, weight in fragments)
+
+
+def _strokes(value) -> list:
+    """The shape canvas's stroke list from its JSON text (None or empty: no strokes)."""
+    try:
+        strokes = json.loads(value or "[]")
+    except json.JSONDecodeError as err:
+        raise InputError(f"shape strokes: expected the canvas's JSON list of strokes ({err})") from None
+    if not isinstance(strokes, list):
+        raise InputError(f"shape strokes: expected a JSON list of strokes, got {type(strokes).__name__}")
+    return strokes
 
 
 def _layer(editor) -> np.ndarray | None:
@@ -120,11 +132,12 @@ class Studio:
             raise InputError(f"initial shape {preset!r}: expected zero, spike or a finished brush of the library")
         return Brush.load(run.vdm).vdm
 
-    def initial_shape(self, layer, strength, softness, direction, amount, preset, upload, axes,
+    def initial_shape(self, strokes: str | None, direction, amount, preset, upload, axes,
                       resolution: int) -> np.ndarray:
-        height = painted_height(layer) if layer is not None else np.zeros((CANVAS, CANVAS), np.float32)
+        """(R, R, 3) the base shape raised by the canvas's ``strokes`` (its JSON text), leaned."""
+        height = strokes_height(_strokes(strokes), CANVAS)
         base = self.base_shape(preset, upload, axes, resolution)
-        return painted_vdm(height, resolution, strength, softness, direction, amount, base)
+        return painted_vdm(height, resolution, direction, amount, base)
 
     def submit_generate(self, prompt: str, shape: tuple, mask_layer, mask_upload: str | None, mask_ratio: float,
                         settings: dict):
@@ -243,9 +256,9 @@ class Studio:
             mask_editor, mask_upload, mask_ratio = mask_parts
             generate_button = generate_form.pop("button")
 
-            def run_generate(prompt, layer_value, strength, softness, direction, amount, preset, upload, axes,
-                             mask_value, mask_file, ratio, **settings):
-                shape = (_layer(layer_value), strength, softness, direction, amount, preset, _file(upload), axes)
+            def run_generate(prompt, strokes, direction, amount, preset, upload, axes, mask_value, mask_file, ratio,
+                             **settings):
+                shape = (strokes, direction, amount, preset, _file(upload), axes)
                 run = self.submit_generate(prompt, shape, _layer(mask_value), _file(mask_file), ratio, settings)
                 gr.Info(f"queued run {run.id}")
                 return gr.Dropdown(choices=self._run_choices(), value=run.id)
@@ -266,7 +279,7 @@ class Studio:
             timer = gr.Timer(1.0)
             timer.tick(self._tick, [pick, shown],
                        [runs_panel[k] for k in ("table", "progress", "snapshots", "so_far", "result", "toml")]
-                       + [pick, shown, library["gallery"], shape_inputs[5], library["chosen"]], queue=False, show_progress="hidden")
+                       + [pick, shown, library["gallery"], shape_inputs[3], library["chosen"]], queue=False, show_progress="hidden")
             pick.change(lambda: {}, None, shown, queue=False)  # show the newly picked run in full
         return page
 
@@ -275,20 +288,7 @@ class Studio:
             with gr.Tab("Shape", id="shape-tab"):
                 with gr.Row():
                     with gr.Column(scale=3):
-                        editor = gr.ImageEditor(
-                            value={"background": np.zeros((CANVAS, CANVAS, 3), np.uint8), "layers": [],
-                                   "composite": None},
-                            type="numpy", canvas_size=(CANVAS, CANVAS), fixed_canvas=True, sources=(), layers=False, format="png",
-                            transforms=(), height=420, elem_id="shape",
-                            brush=gr.Brush(colors=["#ffffff", "#b4b4b4", "#6e6e6e"], color_mode="fixed",
-                                           default_size=14),
-                            label="Shape: paint height (white full strength, greys less); Brush Size, Erase, "
-                                  "Undo and Redo in the editor's toolbar")
-                        with gr.Row():
-                            strength = gr.Slider(0, 1.5, 0.5, step=0.01, label="Strength (radii of a white stroke)",
-                                                 elem_id="strength")
-                            softness = gr.Slider(0, 0.3, 0.05, step=0.01, label="Softness (blur, radii)",
-                                                 elem_id="softness")
+                        canvas = shape_canvas("shape")
                         with gr.Row():
                             direction = gr.Slider(0, 360, 90, step=1, label="Lean direction (degrees from +X)",
                                                   elem_id="lean-direction")
@@ -331,16 +331,15 @@ class Studio:
             with gr.Row():
                 form = self.settings_form("generate")
         form["button"] = gr.Button("Generate", variant="primary", elem_id="run-generate")
-        shape_inputs = [editor, strength, softness, direction, amount, preset, upload, axes]
+        shape_inputs = [canvas, direction, amount, preset, upload, axes]
 
         for component in (prompt, form["guidance"]):
             component.change(prompt_weights, [prompt, form["guidance"]], weights, queue=False,
                              show_progress="hidden")
 
-        def follow(editor_value, strength, softness, direction, amount, preset, upload, axes, previous):
+        def follow(strokes, direction, amount, preset, upload, axes, previous):
             try:
-                vdm = self.initial_shape(_layer(editor_value), strength, softness, direction, amount, preset,
-                                         _file(upload), axes, PREVIEW_RESOLUTION)
+                vdm = self.initial_shape(strokes, direction, amount, preset, _file(upload), axes, PREVIEW_RESOLUTION)
             except InputError as err:
                 gr.Warning(str(err))
                 return gr.skip(), gr.skip(), previous
@@ -352,22 +351,24 @@ class Studio:
 
         follow_args = {"fn": follow, "inputs": [*shape_inputs, preview_file], "outputs": [view, view_info, preview_file],
                        "queue": False, "show_progress": "hidden", "trigger_mode": "always_last"}
-        editor.input(**follow_args)
-        for control in (strength, softness, direction, amount):
-            control.change(**follow_args)
-        for control in (preset, upload, axes):
+        canvas.input(**follow_args)
+        for control in (direction, amount, preset, upload, axes):
             control.change(**follow_args)
 
-        def trace(editor_value, mask_value, strength):
-            """The mask's canvas shows the shape painted so far, keeping the mask's strokes."""
-            layer = _layer(editor_value)
-            height = painted_height(layer) if layer is not None else np.zeros((CANVAS, CANVAS), np.float32)
-            grey = (np.clip(height, 0, 1) * 160 + 40).astype(np.uint8)
+        def trace(strokes, mask_value):
+            """The mask's canvas shows the shape painted so far (grey as the shape canvas draws it),
+            keeping the mask's strokes."""
+            try:
+                height = strokes_height(_strokes(strokes), CANVAS)
+            except InputError as err:
+                gr.Warning(str(err))
+                return gr.skip()
+            grey = (np.sqrt(np.clip(height / MAX_STRENGTH, 0, 1)) * 160 + 40).astype(np.uint8)
             mask_layer = _layer(mask_value)
             return {"background": np.repeat(grey[..., None], 3, axis=-1),
                     "layers": [] if mask_layer is None else [mask_layer], "composite": None}
 
-        mask_tab.select(trace, [editor, mask_editor, strength], mask_editor, queue=False)
+        mask_tab.select(trace, [canvas, mask_editor], mask_editor, queue=False)
         return shape_inputs, (mask_editor, mask_upload, mask_ratio), form, prompt
 
     def _fit_tab(self):
@@ -462,7 +463,7 @@ class Studio:
 
         gallery.select(select, None, chosen, queue=False)
         chosen.change(_errors_to_page(details), chosen, [view, settings, exr, coat, figures])
-        use.click(_errors_to_page(use_brush), chosen, [shape_inputs[5], tabs], api_visibility="private")
+        use.click(_errors_to_page(use_brush), chosen, [shape_inputs[3], tabs], api_visibility="private")
         evaluate.click(_errors_to_page(evaluate_brush), chosen, figures, api_visibility="private")
         blender.click(_errors_to_page(lambda run_id: str(self.blender_library(run_id))), chosen, blend,
                       api_visibility="private")
@@ -482,7 +483,7 @@ class Studio:
             return str(run.vdm)
 
         def generate(prompt, init="zero", mask=None, mask_ratio=1.0, **options):
-            shape = (None, 0.0, 0.0, 0.0, 0.0, init, None, "blender")
+            shape = (None, 0.0, 0.0, init, None, "blender")
             return finished(self.submit_generate(prompt, shape, None, _file(mask), mask_ratio, options))
 
         def fit(target, **options):
