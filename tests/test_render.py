@@ -267,3 +267,20 @@ def test_smooth_normal_gradients_reach_the_vertices():
         grad = v.grad.numpy()[interior, 2]
         assert np.abs(fd).max() > 1
         np.testing.assert_allclose(grad, fd, atol=0.05 * np.abs(fd).max())
+
+
+@pytest.mark.parametrize("space", ["world", "camera", "release"])
+def test_a_static_mesh_renders_as_a_moving_one_from_every_camera(space):
+    """A fit's target keeps its positions from the first call; each later view must still be
+    the one a fresh upload gives (sensors moved, shading normals of the new camera)."""
+    resolution = 12
+    x, y, _ = rest_positions(resolution).T
+    vertices = rest_positions(resolution)
+    vertices[:, 2] = 0.4 * np.exp(-(x * x + y * y) / 0.2)
+    vertices = torch.from_numpy(vertices)
+    args = (grid_faces(resolution), len(vertices), 24, 2)
+    static, moving = NormalRenderer(*args, normal_space=space, static=True), NormalRenderer(*args, normal_space=space)
+    for seed in range(3):
+        cameras = sample_cameras(np.random.default_rng(seed), 2)
+        a, b = static.render(vertices, cameras, seed), moving.render(vertices, cameras, seed)
+        assert torch.equal(a, b) and (a != BACKGROUND).any()

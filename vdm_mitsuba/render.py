@@ -95,15 +95,19 @@ class NormalRenderer:
 
     faces : (F, 3) uint32 triangles, counter-clockwise seen from +Z (the brush normal).
     views: N cameras per call.  resolution: R pixels square.  normal_space: see the module.
+    static: the mesh does not move between calls (a fit's target, seen from new cameras each
+            step): its positions are set on the first call only, since setting them makes
+            Mitsuba rebuild the scene, most of a render's cost (SPEC section 4).
     """
 
     def __init__(self, faces: np.ndarray, vertex_count: int, resolution: int, views: int,
-                 fov: float = 45.0, device: str = "cpu", normal_space: str = "release"):
+                 fov: float = 45.0, device: str = "cpu", normal_space: str = "release", static: bool = False):
         mi = mitsuba(device)
         import drjit as dr
 
         self.mi, self.dr = mi, dr
         self.resolution, self.views, self.fov, self.normal_space = resolution, views, fov, normal_space
+        self.static, self._placed = static, False
         self.faces = torch.from_numpy(np.asarray(faces, np.int64))
         smooth = normal_space != "world"  # shading normals interpolated from vertex normals
         mesh = mi.Mesh("grid", vertex_count, len(faces), has_vertex_normals=smooth, has_vertex_texcoords=False)
@@ -125,7 +129,8 @@ class NormalRenderer:
         @dr.wrap(source="torch", target="drjit")
         def render_drjit(vertices, normals, seed):
             # A fresh Point3f built from the wrapped tensor keeps the AD link (SPEC section 4).
-            self.params["mesh.vertex_positions"] = dr.ravel(mi.Point3f(vertices[:, 0], vertices[:, 1], vertices[:, 2]))
+            if vertices is not None:
+                self.params["mesh.vertex_positions"] = dr.ravel(mi.Point3f(vertices[:, 0], vertices[:, 1], vertices[:, 2]))
             if normals is not None:  # set with the positions, so Mitsuba keeps them (no recompute)
                 self.params["mesh.vertex_normals"] = dr.ravel(mi.Normal3f(normals[:, 0], normals[:, 1], normals[:, 2]))
             self.params.update()
@@ -182,7 +187,8 @@ class NormalRenderer:
             shading = vertex_normals(vertices, faces)
         else:
             shading = None
-        normals = self._render(vertices, shading, seed)
+        normals = self._render(None if self._placed else vertices, shading, seed)
+        self._placed = self.static
         hit = (normals.detach() != 0).any(dim=-1, keepdim=True)
         if self.normal_space == "camera":  # brush space to each view's frame: a rotation per view
             frames = torch.as_tensor(np.stack([cam.frame for cam in cameras]), dtype=normals.dtype,
