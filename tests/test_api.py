@@ -35,7 +35,7 @@ def test_every_cli_flag_is_a_keyword_with_the_clis_default():
             shown = signature.parameters[option.keyword].default
             assert shown == ((not option.default) if option.invert else option.default), option
     assert inspect.signature(vm.generate).parameters["lam"].default == 15.0
-    assert inspect.signature(vm.fit).parameters["iterations"].default == 500  # fit's own defaults
+    assert inspect.signature(vm.fit).parameters["iterations"].default == 400  # fit's own defaults
     assert inspect.signature(vm.fit).parameters["coarse_res"].default == 32
     assert inspect.signature(vm.generate).parameters["coarse_res"].default == 0  # off for generate
 

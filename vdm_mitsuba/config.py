@@ -278,8 +278,8 @@ COMMAND_SECTIONS = {"generate": ("grid", "render", "optim", "guidance"), "fit": 
 # fifth of the steps at the final grid, a sampled surface term and cameras from 10 degrees
 # below the plane reach deep overhangs in half the steps, and make 512 px affordable
 # (docs/fit.md). generate keeps the paper's.
-COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 500, "lr": 0.03, "lam": 7.5, "coarse_resolution": 32,
-                                      "final_share": 0.2},
+COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 400, "lr": 0.03, "lam": 7.5, "coarse_resolution": 32,
+                                      "final_share": 0.1},
                             "render": {"resolution": 256, "normal_space": "world", "elevation_min": -10.0},
                             "fit": {"surface_samples": 16384}},
                     "generate": {}}
