@@ -1,4 +1,4 @@
-"""Shared test fixtures: offline hub access, one torch thread for tiny models, the tiny model folder."""
+"""Shared test fixtures: offline hub access, one torch thread for tiny models, the tiny model and CLIP folders."""
 import os
 import subprocess
 import sys
@@ -30,4 +30,16 @@ def tiny_model(tmp_path_factory):
     folder = tmp_path_factory.mktemp("model") / "tiny"
     subprocess.run([sys.executable, str(REPO / "scripts" / "make_tiny_model.py"), str(folder)],
                    check=True, cwd=REPO, capture_output=True)
+    return folder
+
+
+@pytest.fixture(scope="session")
+def clip_folder(tmp_path_factory):
+    """The tiny CLIP saved as a transformers folder, so --clip DIR goes through the real loader."""
+    from vdm_mitsuba.clip import tiny_clip
+
+    folder = tmp_path_factory.mktemp("clip")
+    clip = tiny_clip(0)
+    clip.model.save_pretrained(folder)
+    clip.processor.save_pretrained(folder)
     return folder

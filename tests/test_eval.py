@@ -18,16 +18,6 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")
-def clip_folder(tmp_path_factory):
-    """The tiny CLIP saved as a transformers folder, so --clip DIR goes through the real loader."""
-    folder = tmp_path_factory.mktemp("clip")
-    clip = tiny_clip(0)
-    clip.model.save_pretrained(folder)
-    clip.processor.save_pretrained(folder)
-    return folder
-
-
-@pytest.fixture(scope="module")
 def fitted(tmp_path_factory):
     out = tmp_path_factory.mktemp("fit") / "bump.exr"
     assert main(["fit", str(REPO / "scenes" / "leaning_bump.exr"), "--out", str(out), "--iterations", "3",

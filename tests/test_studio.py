@@ -14,9 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vdm_mitsuba.brush import Brush
 from vdm_mitsuba.cli import main
+from vdm_mitsuba.clip import load_clip
 from vdm_mitsuba.config import RunConfig
+from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.files import read_exr, read_png, write_png
+from vdm_mitsuba.initial import load_initial_vdm, spike_vdm
 from vdm_mitsuba.vdm import pixel_positions
 
 REPO = Path(__file__).resolve().parents[1]
@@ -37,11 +41,12 @@ def free_port() -> int:
 class Server:
     """A studio in its own process (as a user starts it), stopped with SIGTERM."""
 
-    def __init__(self, out: Path, model: Path):
-        self.out, self.port = out, free_port()
+    def __init__(self, out: Path, model: Path, clip: Path):
+        self.out, self.clip, self.port = out, clip, free_port()
         env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
         self.process = subprocess.Popen([sys.executable, "-m", "vdm_mitsuba.cli", "studio", "--port", str(self.port),
-                                         "--out", str(out), "--model", str(model)], env=env, cwd=out.parent,
+                                         "--out", str(out), "--model", str(model), "--clip", str(clip)], env=env,
+                                        cwd=out.parent,
                                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.first_line = self.process.stdout.readline()
         assert f"http://127.0.0.1:{self.port}/" in self.first_line, self.first_line + self.process.stdout.read()
@@ -59,8 +64,8 @@ class Server:
 
 
 @pytest.fixture(scope="module")
-def server(tiny_model, tmp_path_factory):
-    server = Server(tmp_path_factory.mktemp("studio") / "out", tiny_model)
+def server(tiny_model, clip_folder, tmp_path_factory):
+    server = Server(tmp_path_factory.mktemp("studio") / "out", tiny_model, clip_folder)
     yield server
     server.stop()
 
@@ -252,7 +257,11 @@ def test_page_paints_a_shape_and_mask_runs_and_the_cli_reproduces_it(server, bro
     page.wait_for_selector("#library-3dcoat", state="visible")
     assert "A horn++ of a deer" in page.inner_text("#library-toml")
     page.click("#library-eval")
-    page.wait_for_function("document.querySelector('#library-figures').innerText.includes('self_intersection')")
+    page.wait_for_function("document.querySelector('#library-clip').innerText.includes('Geometry CLIP score')")
+    page.wait_for_function("document.querySelector('#library-figures').innerText.includes('clip_score')")
+    expected = Brush.load(folder / "brush.exr").evaluate(clip=load_clip(str(server.clip)))
+    assert f"Geometry CLIP score {expected['clip_score']:.4f}" in page.inner_text("#library-clip")
+    assert "self_intersection" in page.inner_text("#library-figures")
     with page.expect_download() as download:
         page.click("#library-3dcoat")
     download.value.save_as(tmp_path / "3dcoat.exr")
@@ -320,6 +329,18 @@ def test_bad_uploads_get_a_message_and_no_run(server, browser, tmp_path):
     page.set_input_files("#fit-target input[type=file]", str(faceless))
     page.click("#run-fit")
     page.locator(".toast-body", has_text="expected a mesh with triangles").last.wait_for()
+    page.locator("#fit-target button[aria-label='Clear']").first.click()
+    page.set_input_files("#fit-target input[type=file]", str(REPO / "scenes" / "leaning_bump.exr"))
+    broken_init, wide_mask = tmp_path / "broken_init.exr", tmp_path / "wide_mask.png"  # names no toast had yet
+    shutil.copyfile(broken, broken_init)
+    shutil.copyfile(wide, wide_mask)
+    page.set_input_files("#fit-init-upload input[type=file]", str(broken_init))
+    page.click("#run-fit")
+    page.locator(".toast-body", has_text="broken_init.exr: expected an OpenEXR image").last.wait_for()
+    page.locator("#fit-init-upload button[aria-label='Clear']").first.click()
+    page.set_input_files("#fit-mask input[type=file]", str(wide_mask))
+    page.click("#run-fit")
+    page.locator(".toast-body", has_text="wide_mask.png: expected a square mask").last.wait_for()
     assert sorted((server.out / "runs").iterdir()) == runs_before
     page.close()
     assert open_page(browser, server.url).inner_text("#queue")  # still serving
@@ -345,8 +366,10 @@ def test_api_generate_and_fit_through_gradio_client(server, tmp_path):
     from gradio_client import Client, handle_file
 
     client = Client(server.url, verbose=False)
+    bump = REPO / "scenes" / "leaning_bump.exr"
     first = client.submit("A horn++ of a deer", iterations=3, init="spike", api_name="/generate", **SMALL)
-    second = client.submit("a dragon scale", iterations=2, api_name="/generate", **SMALL)  # at once: both finish
+    second = client.submit("a dragon scale", iterations=2, init_file=handle_file(str(bump)), init_axes="text2vdm",
+                           api_name="/generate", **SMALL)  # at once: both finish
     paths = [Path(first.result(timeout=120)), Path(second.result(timeout=120))]
     # Submitted at once, they may be queued in either order: each run folder is found by its prompt.
     folders = {RunConfig.load(folder / "brush.toml").guidance.prompt: folder
@@ -356,11 +379,29 @@ def test_api_generate_and_fit_through_gradio_client(server, tmp_path):
         assert np.array_equal(read_exr(path), read_exr(folder / "brush.exr"))
         assert np.array_equal(read_exr(path), cli_generate(folder / "brush.toml", tmp_path / f"{folder.name}.exr"))
     assert 'init = "spike"' not in (folders[0] / "brush.toml").read_text()  # the spike, written as init.exr
-    assert read_exr(folders[0] / "init.exr")[..., 2].max() > 0.3
+    assert np.array_equal(read_exr(folders[0] / "init.exr"), spike_vdm(16))
+    uploaded = read_exr(folders[1] / "init.exr")  # the upload read in the authors' channels, as --init-axes does
+    assert np.array_equal(uploaded, load_initial_vdm(bump, 16, "text2vdm"))
+    assert not np.allclose(uploaded, load_initial_vdm(bump, 16, "blender"))
 
-    fitted = Path(client.predict(handle_file(str(folders[0] / "brush.exr")), iterations=3, api_name="/fit", **SMALL))
+    broken = tmp_path / "broken.exr"
+    broken.write_bytes(b"not an exr at all")
+    runs_before = sorted((server.out / "runs").iterdir())
+    for init, expected in (("zero", "expected an OpenEXR image"), ("spike", "expected one initial shape, not both")):
+        with pytest.raises(Exception, match=expected):
+            client.predict("a horn", init=init, init_file=handle_file(str(broken if init == "zero" else bump)),
+                           api_name="/generate", **SMALL)
+    assert sorted((server.out / "runs").iterdir()) == runs_before
+
+    mask = tmp_path / "mask.png"
+    write_png(mask, (np.linalg.norm(pixel_positions(32), axis=-1) < 0.6).astype(np.float32))
+    fitted = Path(client.predict(handle_file(str(folders[0] / "brush.exr")), iterations=3, init="spike",
+                                 mask=handle_file(str(mask)), mask_ratio=0.5, api_name="/fit", **SMALL))
     folder = latest_run(server.out)
     assert np.array_equal(read_exr(fitted), read_exr(folder / "brush.exr"))
+    config = (folder / "brush.toml").read_text()
+    assert f'init = "{folder / "init.exr"}"' in config and f'mask = "{folder / "mask.png"}"' in config, config
+    assert "mask_ratio = 0.5" in config and np.array_equal(read_exr(folder / "init.exr"), spike_vdm(16))
     assert main(["fit", str(folder / "target.exr"), "--config", str(folder / "brush.toml"),
                  "--out", str(tmp_path / "fit.exr"), "--quiet"]) == 0
     assert np.array_equal(read_exr(fitted), read_exr(tmp_path / "fit.exr"))
@@ -371,8 +412,8 @@ def test_api_generate_and_fit_through_gradio_client(server, tmp_path):
 def test_sigterm_keeps_the_checkpoint_and_a_restart_offers_resume(tiny_model, browser, tmp_path):
     from gradio_client import Client
 
-    out = tmp_path / "out"
-    server = Server(out, tiny_model)
+    out, missing = tmp_path / "out", tmp_path / "no-clip-here"  # a CLIP that is not there
+    server = Server(out, tiny_model, missing)
     try:
         Client(server.url, verbose=False).submit("a horn", iterations=150, snapshot_every=0, api_name="/generate",
                                                  **SMALL)
@@ -389,7 +430,7 @@ def test_sigterm_keeps_the_checkpoint_and_a_restart_offers_resume(tiny_model, br
     assert state["state"] == "interrupted" and (folder / "brush.checkpoint.npz").is_file(), output
     assert not (folder / "brush.exr").exists()
 
-    again = Server(out, tiny_model)
+    again = Server(out, tiny_model, missing)
     try:
         page = open_page(browser, again.url)
         page.wait_for_function("document.querySelector('#queue').innerText.includes('interrupted')")
@@ -397,7 +438,51 @@ def test_sigterm_keeps_the_checkpoint_and_a_restart_offers_resume(tiny_model, br
         shot(page, "studio_after_restart")
         page.click("#resume")
         wait_state(folder, ["done"], timeout=180)
+        # Evaluate without its CLIP: the other figures, one line with the load error, still serving.
+        page.wait_for_selector("#library img")
+        page.locator("#library img").first.click()
+        page.wait_for_selector("#library-exr", state="visible")
+        page.click("#library-eval")
+        page.wait_for_function("document.querySelector('#library-figures').innerText.includes('self_intersection')")
+        with pytest.raises(InputError) as error:
+            load_clip(str(missing))
+        assert page.inner_text("#library-clip").strip() == f"No CLIP score: {error.value}"
+        assert open_page(browser, again.url).inner_text("#queue")
         page.close()
     finally:
         again.stop()
     assert np.array_equal(read_exr(folder / "brush.exr"), cli_generate(folder / "brush.toml", tmp_path / "cli.exr"))
+
+
+def test_library_evaluate_loads_its_clip_once_and_says_why_there_is_no_score(tiny_model, clip_folder, tmp_path):
+    """Studio.evaluate (what the Library's Evaluate shows) in process, on a run the worker finishes."""
+    from vdm_mitsuba.studio import Studio
+
+    out = tmp_path / "out"
+    studio = Studio(out, clip=str(clip_folder))
+    try:
+        run = studio.submit_generate("A horn++ of a deer", (None, 0.0, 0.0, "spike", None, "blender"), None, None,
+                                     1.0, {"model": str(tiny_model), "iterations": 1, "snapshot_every": 0,
+                                           "half": False, **SMALL})
+        assert studio.runs.wait(run.id, 120).state == "done", run.message
+        assert studio._clips == {}  # lazily: nothing loaded before the first Evaluate
+        figures, line = studio.evaluate(run.id)
+        brush = Brush.load(run.vdm)
+        assert figures == brush.evaluate(clip=load_clip(str(clip_folder))) and figures["clip_score"] is not None
+        assert line == f"Geometry CLIP score {figures['clip_score']:.4f} ({clip_folder}, 12 views)."
+        (clip,) = studio._clips.values()
+        assert studio.evaluate(run.id)[0] == figures and next(iter(studio._clips.values())) is clip  # loaded once
+    finally:
+        studio.runs.shutdown()
+    geometry = brush.evaluate()
+    assert geometry["clip_score"] is None and "self_intersection" in geometry
+    missing = tmp_path / "no-clip-here"
+    with pytest.raises(InputError) as error:
+        load_clip(str(missing))
+    for clip, expected in ((str(missing), f"No CLIP score: {error.value}"),
+                           (None, "No CLIP score: the studio was started with --no-clip.")):
+        other = Studio(out, clip=clip)
+        try:
+            assert other.evaluate(run.id) == (geometry, expected)
+        finally:
+            other.runs.shutdown()

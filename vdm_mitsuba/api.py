@@ -73,6 +73,19 @@ def cached_guide(config: RunConfig, cache: dict) -> Guide:
     return cache[key]
 
 
+def cached_clip(model: str, device: str, cache: dict):
+    """The CLIP model ``model`` (a hub id in the local cache, or a folder) on ``device`` for
+    ``Brush.evaluate(clip=...)``, loaded once and kept in ``cache`` (the studio's) like a guide.
+    A model that does not load raises InputError and is tried again at the next call."""
+    from .clip import load_clip
+
+    key = (model, device)
+    if key not in cache:
+        check_device(device)
+        cache[key] = load_clip(model, device)
+    return cache[key]
+
+
 def _outputs(out, half, snapshot_every, checkpoint, resume) -> Outputs:
     return Outputs(None if out is None else Path(out), half, snapshot_every,
                    None if checkpoint is None else Path(checkpoint), resume)
@@ -215,4 +228,5 @@ def _with_options(function, command: str):
 _with_options(generate, "generate")
 _with_options(fit, "fit")
 
-__all__ = ["Brush", "Guide", "cached_guide", "fit", "fit_from_config", "generate", "generate_from_config", "load_guide"]
+__all__ = ["Brush", "Guide", "cached_clip", "cached_guide", "fit", "fit_from_config", "generate", "generate_from_config",
+           "load_guide"]

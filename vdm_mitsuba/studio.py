@@ -19,9 +19,11 @@ os.environ.setdefault("GRADIO_ANALYTICS_ENABLED", "False")  # the page runs offl
 
 import gradio as gr  # noqa: E402
 
+from . import api  # noqa: E402
 from .api import SNAPSHOT_EVERY  # noqa: E402
 from .brush import Brush  # noqa: E402
 from .canvas import CANVAS, MAX_STRENGTH, shape_canvas  # noqa: E402
+from .clip import DEFAULT_CLIP  # noqa: E402
 from .config import resolve_config, run_options  # noqa: E402
 from .errors import InputError  # noqa: E402
 from .files import atomic_path, write_exr, write_png  # noqa: E402
@@ -73,6 +75,14 @@ def _file(value) -> str | None:
     return str(value) if value else None
 
 
+def _api_shape(init: str, init_file, init_axes: str) -> tuple:
+    """The initial_shape arguments (but the resolution) of an API call: ``init`` zero, spike or a
+    library brush id, or ``init_file`` an uploaded EXR VDM / PNG shape map in ``init_axes``' channels."""
+    if init_file and init != "zero":
+        raise InputError(f"init {init!r} and init_file: expected one initial shape, not both")
+    return None, 0.0, 0.0, init, _file(init_file), init_axes
+
+
 def _errors_to_page(function):
     """``function`` showing a bad input as an error in the page instead of a traceback."""
     @functools.wraps(function)  # Gradio names the API's parameters from the signature
@@ -86,14 +96,41 @@ def _errors_to_page(function):
 
 class Studio:
     """The page and the runs behind it. out: the folder of runs and previews; model, device: the
-    forms' defaults (the CLI's otherwise)."""
+    forms' defaults (the CLI's otherwise); clip: the CLIP hub id or folder the library's Evaluate
+    scores with (as ``eval --clip``; on ``device``, default cpu), None for no CLIP score."""
 
-    def __init__(self, out, model: str | None = None, device: str | None = None):
+    def __init__(self, out, model: str | None = None, device: str | None = None, clip: str | None = DEFAULT_CLIP):
         self.out = Path(out).resolve()
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "previews").mkdir(exist_ok=True)
         self.runs = RunQueue(self.out)
         self.defaults = {k: v for k, v in (("model", model), ("device", device)) if v is not None}
+        self.clip = clip
+        self._clips: dict = {}  # loaded at the first Evaluate (api.cached_clip), kept for the next
+
+    def finished(self, run_id: str):
+        """The library's finished run ``run_id``."""
+        run = self.runs.runs.get(run_id)
+        if run is None or run.state != "done":
+            raise InputError(f"brush {run_id!r}: expected a finished brush of the library")
+        return run
+
+    def evaluate(self, run_id: str) -> tuple[dict, str]:
+        """The ``eval`` figures of the finished brush ``run_id`` (``Brush.evaluate``) with its
+        geometry CLIP score when the studio's CLIP loads, and a line on that score: its value, or
+        why there is none (no prompt, --no-clip, or the CLIP's load error; the figures still come)."""
+        brush = Brush.load(self.finished(run_id).vdm)
+        if self.clip is None:
+            return brush.evaluate(), "No CLIP score: the studio was started with --no-clip."
+        if brush.prompt is None:
+            return brush.evaluate(), "No CLIP score: a fitted brush has no prompt to score against."
+        try:
+            clip = api.cached_clip(self.clip, self.defaults.get("device", "cpu"), self._clips)
+        except InputError as err:
+            return brush.evaluate(), f"No CLIP score: {err}"
+        figures = brush.evaluate(clip=clip)
+        views = len(figures["clip_views"])
+        return figures, f"Geometry CLIP score {figures['clip_score']:.4f} ({clip.name}, {views} views)."
 
     def blender_library(self, run_id: str) -> Path:
         """The finished brush ``run_id`` as a Blender asset library (runs/ID/blender_library/ID.blend
@@ -103,9 +140,7 @@ class Studio:
 
         from .blender import write_library
 
-        run = self.runs.runs.get(run_id)
-        if run is None or run.state != "done":
-            raise InputError(f"brush {run_id!r}: expected a finished brush of the library")
+        run = self.finished(run_id)
         folder = run.folder / "blender_library"
         folder.mkdir(exist_ok=True)
         write_library([run.vdm], folder / f"{run.id}.blend")
@@ -147,14 +182,20 @@ class Studio:
         check_guidance_prompt(prompt, settings.get("guidance", "se-sds"), "prompt")
         Outputs(None, half, snapshot_every)
         resolve_config("generate", prompt, mask_ratio=mask_ratio, **settings)  # every field, before any file
-        resolution = settings["resolution"]
-        init = self.initial_shape(*shape, resolution)
-        return self._submit("generate", prompt, settings, snapshot_every, half, lambda folder: {
-            "init": str(write_exr(folder / "init.exr", init)), "mask_ratio": mask_ratio,
-            "mask": self._write_mask(folder, mask_layer, mask_upload, resolution)})
+        shape_files = self._shape_files(shape, mask_layer, mask_upload, mask_ratio, settings["resolution"])
+        return self._submit("generate", prompt, settings, snapshot_every, half, shape_files)
 
-    def submit_fit(self, target: str | None, settings: dict):
-        """Queues a fit run of ``target`` (an uploaded PLY / OBJ mesh or VDM EXR)."""
+    def _shape_files(self, shape: tuple, mask_layer, mask_upload: str | None, mask_ratio: float, resolution: int):
+        """What writes a run's initial shape (init.exr, from the initial_shape arguments ``shape``
+        but the resolution, checked here) and mask (mask.png) into its folder; returns their fields."""
+        init = self.initial_shape(*shape, resolution)
+        return lambda folder: {"init": str(write_exr(folder / "init.exr", init)), "mask_ratio": mask_ratio,
+                               "mask": self._write_mask(folder, mask_layer, mask_upload, resolution)}
+
+    def submit_fit(self, target: str | None, shape: tuple, mask_upload: str | None, mask_ratio: float,
+                   settings: dict):
+        """Queues a fit run of ``target`` (an uploaded PLY / OBJ mesh or VDM EXR) from the initial
+        shape ``shape`` (the initial_shape arguments but the resolution) and mask, as generate's."""
         # No API checks a target without fitting it; vdm_mitsuba.fitting reads it as fit does.
         from .fitting import load_target
 
@@ -167,12 +208,13 @@ class Studio:
             raise InputError(f"target {target.name}: expected a file ending in {', '.join(TARGET_SUFFIXES)}")
         load_target(target)
         Outputs(None, half, snapshot_every)
-        resolve_config("fit", str(target), **settings)
+        resolve_config("fit", str(target), mask_ratio=mask_ratio, **settings)
+        shape_files = self._shape_files(shape, None, mask_upload, mask_ratio, settings["resolution"])
 
         def inputs(folder):
             copy = folder / f"target{target.suffix.lower()}"
             shutil.copyfile(target, copy)
-            return {"target": copy}
+            return {"target": copy, **shape_files(folder)}
         return self._submit("fit", target.stem, settings, snapshot_every, half, inputs)
 
     def _submit(self, command: str, title: str, settings: dict, snapshot_every: int, half: bool, write_inputs):
@@ -247,7 +289,7 @@ class Studio:
                 with gr.Tab("Generate", id="generate"):
                     shape_inputs, mask_parts, generate_form, prompt = self._generate_tab(preview_file)
                 with gr.Tab("Fit", id="fit"):
-                    target, fit_form, fit_button = self._fit_tab()
+                    fit_inputs, fit_form, fit_button = self._fit_tab()
                 with gr.Tab("Library", id="library"):
                     library = self._library_tab(tabs, shape_inputs)
             runs_panel = self._runs_panel()
@@ -267,19 +309,21 @@ class Studio:
                                   [prompt, *shape_inputs, mask_editor, mask_upload, mask_ratio],
                                   pick, inputs_kwargs=generate_form, api_visibility="private")
 
-            def run_fit(target, **settings):
-                run = self.submit_fit(_file(target), settings)
+            def run_fit(target, preset, upload, axes, mask_file, ratio, **settings):
+                shape = (None, 0.0, 0.0, preset, _file(upload), axes)
+                run = self.submit_fit(_file(target), shape, _file(mask_file), ratio, settings)
                 gr.Info(f"queued run {run.id}")
                 return gr.Dropdown(choices=self._run_choices(), value=run.id)
 
-            fit_button.click(_errors_to_page(run_fit), [target], pick, inputs_kwargs=fit_form,
+            fit_button.click(_errors_to_page(run_fit), fit_inputs, pick, inputs_kwargs=fit_form,
                              api_visibility="private")
-            self._api_endpoints(prompt, generate_form, mask_ratio, target, fit_form)
+            self._api_endpoints(prompt, generate_form, mask_ratio, fit_inputs, fit_form)
 
             timer = gr.Timer(1.0)
             timer.tick(self._tick, [pick, shown],
                        [runs_panel[k] for k in ("table", "progress", "snapshots", "so_far", "result", "toml")]
-                       + [pick, shown, library["gallery"], shape_inputs[3], library["chosen"]], queue=False, show_progress="hidden")
+                       + [pick, shown, library["gallery"], shape_inputs[3], fit_inputs[1], library["chosen"]],
+                       queue=False, show_progress="hidden")
             pick.change(lambda: {}, None, shown, queue=False)  # show the newly picked run in full
         return page
 
@@ -295,12 +339,7 @@ class Studio:
                             amount = gr.Slider(0, 2, 0, step=0.01, label="Lean amount (sideways per height)",
                                                elem_id="lean-amount")
                         with gr.Row():
-                            preset = gr.Dropdown(self._preset_choices(), value="zero", label="Start from",
-                                                 info="zero, the spike, or a library brush", elem_id="preset")
-                            upload = gr.File(label="or a shape map (EXR / PNG; wins over Start from)",
-                                             file_types=[".exr", ".png"], elem_id="shape-upload")
-                            axes = gr.Dropdown(["blender", "text2vdm"], value="blender", label="its channels",
-                                               elem_id="shape-axes")
+                            preset, upload, axes = self._start_inputs("preset", "shape-upload", "shape-axes")
                     with gr.Column(scale=2):
                         view = gr.Model3D(label=f"Initial brush ({PREVIEW_RESOLUTION} px preview)", height=420,
                                           elem_id="shape-3d", clear_color=(0.92, 0.92, 0.92, 1.0))
@@ -316,13 +355,7 @@ class Studio:
                     with gr.Column(scale=2):
                         mask_upload = gr.File(label="or a mask PNG (square, white = free)", file_types=[".png"],
                                               elem_id="mask-upload")
-                        mask_ratio = gr.Slider(0, 1, 1.0, step=0.05, label="--mask-ratio (fraction of the "
-                                               "iterations the mask holds)", elem_id="mask-ratio")
-                        with gr.Row():
-                            details = gr.Button("0.5: surface details", elem_id="ratio-details", size="sm")
-                            structures = gr.Button("1: geometric structures", elem_id="ratio-structures", size="sm")
-        details.click(lambda: 0.5, None, mask_ratio, queue=False)
-        structures.click(lambda: 1.0, None, mask_ratio, queue=False)
+                        mask_ratio = self._mask_ratio("")
         with gr.Row():
             prompt = gr.Textbox(label="Prompt (Compel weighting: word+, word++, word-, (words)1.3)", scale=3,
                                 elem_id="prompt", placeholder="A horn++ of a deer")
@@ -371,14 +404,44 @@ class Studio:
         mask_tab.select(trace, [canvas, mask_editor], mask_editor, queue=False)
         return shape_inputs, (mask_editor, mask_upload, mask_ratio), form, prompt
 
+    def _start_inputs(self, preset_id: str, upload_id: str, axes_id: str) -> tuple:
+        """The initial shape's controls (--init, --init-axes): a preset or library brush, or an upload."""
+        preset = gr.Dropdown(self._preset_choices(), value="zero", label="Start from",
+                             info="zero, the spike, or a library brush", elem_id=preset_id)
+        upload = gr.File(label="or a shape map (EXR / PNG; wins over Start from)", file_types=[".exr", ".png"],
+                         elem_id=upload_id)
+        axes = gr.Dropdown(["blender", "text2vdm"], value="blender", label="its channels", elem_id=axes_id)
+        return preset, upload, axes
+
+    @staticmethod
+    def _mask_ratio(prefix: str) -> gr.Slider:
+        """The --mask-ratio slider with the paper's two presets as buttons (elem ids start with ``prefix``)."""
+        ratio = gr.Slider(0, 1, 1.0, step=0.05, label="--mask-ratio (fraction of the iterations the mask holds)",
+                          elem_id=f"{prefix}mask-ratio")
+        with gr.Row():
+            details = gr.Button("0.5: surface details", elem_id=f"{prefix}ratio-details", size="sm")
+            structures = gr.Button("1: geometric structures", elem_id=f"{prefix}ratio-structures", size="sm")
+        details.click(lambda: 0.5, None, ratio, queue=False)
+        structures.click(lambda: 1.0, None, ratio, queue=False)
+        return ratio
+
     def _fit_tab(self):
         target = gr.File(label="Target: a sculpt (PLY / OBJ, brush space: base on z = 0, +Z up) or a VDM EXR",
                          file_types=list(TARGET_SUFFIXES), elem_id="fit-target")
+        with gr.Row():
+            with gr.Column():
+                gr.Markdown("Initial shape (`--init`; ignored when a mesh's UVs are baked)")
+                with gr.Row():
+                    start = self._start_inputs("fit-preset", "fit-init-upload", "fit-init-axes")
+            with gr.Column():
+                mask = gr.File(label="Region mask PNG (--mask; square, white = free; none = everywhere)",
+                               file_types=[".png"], elem_id="fit-mask")
+                mask_ratio = self._mask_ratio("fit-")
         with gr.Accordion("Settings (the CLI's flags and defaults)", open=False):
             with gr.Row():
                 form = self.settings_form("fit")
         button = gr.Button("Fit", variant="primary", elem_id="run-fit")
-        return target, form, button
+        return [target, *start, mask, mask_ratio], form, button
 
     def _runs_panel(self) -> dict:
         with gr.Group():
@@ -420,7 +483,7 @@ class Studio:
         with gr.Row():
             chosen = gr.Dropdown(self._preset_choices()[2:], value=None, label="Brush", elem_id="library-pick")
             use = gr.Button("Use as the next initial shape", elem_id="library-use")
-            evaluate = gr.Button("Evaluate (eval figures, no CLIP)", elem_id="library-eval")
+            evaluate = gr.Button("Evaluate (eval figures and geometry CLIP score)", elem_id="library-eval")
         with gr.Row():
             view = gr.Model3D(label="Brush in 3D", height=300, elem_id="library-3d",
                               clear_color=(0.92, 0.92, 0.92, 1.0))
@@ -433,6 +496,7 @@ class Studio:
                                     elem_id="library-blender")
                 blend = gr.File(label="Blender asset library (.zip: unpack into a folder registered in "
                                 "Preferences > File Paths > Asset Libraries)", elem_id="library-blend")
+                clip_line = gr.Markdown("", elem_id="library-clip")
                 figures = gr.JSON(label="Evaluation", elem_id="library-figures")
 
         def select(event: gr.SelectData):
@@ -441,7 +505,7 @@ class Studio:
 
         def details(run_id):
             if not run_id or run_id not in self.runs.runs:
-                return None, "", gr.DownloadButton(visible=False), gr.DownloadButton(visible=False), None
+                return None, "", gr.DownloadButton(visible=False), gr.DownloadButton(visible=False), None, ""
             run = self.runs.runs[run_id]
             coat_path = run.folder / "brush_3dcoat.exr"
             if not coat_path.is_file():
@@ -449,7 +513,7 @@ class Studio:
                 brush.export(coat_path, min(2048, max(128, 1 << (brush.resolution - 1).bit_length())), axes="3dcoat")
             return (self.view_of(run, run.vdm), (run.folder / "brush.toml").read_text(),
                     gr.DownloadButton(value=str(run.vdm), visible=True),
-                    gr.DownloadButton(value=str(coat_path), visible=True), None)
+                    gr.DownloadButton(value=str(coat_path), visible=True), None, "")
 
         def use_brush(run_id):
             if not run_id:
@@ -459,22 +523,27 @@ class Studio:
         def evaluate_brush(run_id):
             if not run_id:
                 raise InputError("pick a finished brush first")
-            return Brush.load(self.runs.runs[run_id].vdm).evaluate()
+            figures, line = self.evaluate(run_id)
+            return line, figures
 
         gallery.select(select, None, chosen, queue=False)
-        chosen.change(_errors_to_page(details), chosen, [view, settings, exr, coat, figures])
+        chosen.change(_errors_to_page(details), chosen, [view, settings, exr, coat, figures, clip_line])
         use.click(_errors_to_page(use_brush), chosen, [shape_inputs[3], tabs], api_visibility="private")
-        evaluate.click(_errors_to_page(evaluate_brush), chosen, figures, api_visibility="private")
+        evaluate.click(_errors_to_page(evaluate_brush), chosen, [clip_line, figures], api_visibility="private")
         blender.click(_errors_to_page(lambda run_id: str(self.blender_library(run_id))), chosen, blend,
                       api_visibility="private")
         return {"gallery": gallery, "chosen": chosen}
 
-    def _api_endpoints(self, prompt, generate_form, mask_ratio, target, fit_form):
+    def _api_endpoints(self, prompt, generate_form, mask_ratio, fit_inputs, fit_form):
         """``generate`` and ``fit`` for gradio_client: the prompt or target first, then the CLI's
         options by keyword; each waits for its run (queued behind the others) and returns brush.exr."""
         init = gr.Textbox("zero", visible=False, label="init: zero, spike or a library brush id")
+        init_file = gr.File(visible=False, label="init_file: an EXR VDM or PNG shape map (instead of init)")
+        init_axes = gr.Dropdown(["blender", "text2vdm"], value="blender", visible=False,
+                                label="init_axes: the channels of init_file")
         mask = gr.File(visible=False, label="mask: a square PNG region mask")
         out = gr.File(visible=False, label="brush EXR")
+        shape = {"init": init, "init_file": init_file, "init_axes": init_axes, "mask": mask}
 
         def finished(run):
             run = self.runs.wait(run.id)
@@ -482,18 +551,19 @@ class Studio:
                 raise gr.Error(f"run {run.id} {run.state}: {run.message}")
             return str(run.vdm)
 
-        def generate(prompt, init="zero", mask=None, mask_ratio=1.0, **options):
-            shape = (None, 0.0, 0.0, init, None, "blender")
+        def generate(prompt, init="zero", init_file=None, init_axes="blender", mask=None, mask_ratio=1.0, **options):
+            shape = _api_shape(init, init_file, init_axes)
             return finished(self.submit_generate(prompt, shape, None, _file(mask), mask_ratio, options))
 
-        def fit(target, **options):
-            return finished(self.submit_fit(_file(target), options))
+        def fit(target, init="zero", init_file=None, init_axes="blender", mask=None, mask_ratio=1.0, **options):
+            shape = _api_shape(init, init_file, init_axes)
+            return finished(self.submit_fit(_file(target), shape, _file(mask), mask_ratio, options))
 
         trigger = gr.Button(visible=False)
         trigger.click(_errors_to_page(generate), [prompt], out, api_name="generate", concurrency_limit=None,
-                      inputs_kwargs={"init": init, "mask": mask, "mask_ratio": mask_ratio, **generate_form})
-        trigger.click(_errors_to_page(fit), [target], out, api_name="fit", concurrency_limit=None,
-                      inputs_kwargs=fit_form)
+                      inputs_kwargs={**shape, "mask_ratio": mask_ratio, **generate_form})
+        trigger.click(_errors_to_page(fit), fit_inputs[:1], out, api_name="fit", concurrency_limit=None,
+                      inputs_kwargs={**shape, "mask_ratio": fit_inputs[-1], **fit_form})
 
     # --- what the timer shows ---
 
@@ -555,11 +625,11 @@ class Studio:
         library = self._library_items()
         gallery = library if shown.get("library") != library else gr.skip()
         changed = shown.get("library") != library
-        presets = gr.Dropdown(choices=self._preset_choices()) if changed else gr.skip()
+        presets = [gr.Dropdown(choices=self._preset_choices()) if changed else gr.skip() for _ in ("generate", "fit")]
         chosen = gr.Dropdown(choices=self._preset_choices()[2:]) if changed else gr.skip()
         shown["library"] = library
         return [outputs[k] for k in ("table", "progress", "snapshots", "so_far", "result", "toml")] + [
-            pick, shown, gallery, presets, chosen]
+            pick, shown, gallery, *presets, chosen]
 
     def launch(self, host: str = "127.0.0.1", port: int = 7860):
         """Starts serving in the background; returns the page's address. Only OUT is served."""

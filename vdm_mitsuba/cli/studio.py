@@ -12,6 +12,8 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
 def add_studio_command(commands) -> None:
+    from ..clip import DEFAULT_CLIP
+
     studio = commands.add_parser("studio", help="the web studio: paint a shape and mask, run, watch, keep brushes",
                                  description="A local web page (Gradio) over the same runs the CLI makes.")
     studio.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1, this machine only)")
@@ -19,6 +21,9 @@ def add_studio_command(commands) -> None:
     studio.add_argument("--out", type=Path, default=Path("studio"), help="folder of runs and brushes (default ./studio)")
     studio.add_argument("--model", help="the forms' default model (default the CLI's)")
     studio.add_argument("--device", choices=["cpu", "cuda"], help="the forms' default device (default the CLI's)")
+    studio.add_argument("--clip", default=DEFAULT_CLIP, help="CLIP hub id or local folder for the library's "
+                        f"geometry CLIP score, loaded at the first Evaluate, on --device (default {DEFAULT_CLIP})")
+    studio.add_argument("--no-clip", action="store_true", help="the library's Evaluate leaves the CLIP score out")
 
 
 def run_studio(args) -> int:
@@ -28,7 +33,7 @@ def run_studio(args) -> int:
         raise InputError(f"--out {args.out}: expected a folder")
     from ..studio import Studio
 
-    studio = Studio(args.out, args.model, args.device)
+    studio = Studio(args.out, args.model, args.device, None if args.no_clip else args.clip)
     address = studio.launch(args.host, args.port)
     print(f"vdm-mitsuba studio: {address} (runs in {studio.out}); Ctrl-C to stop", flush=True)
     if args.host not in LOOPBACK:
