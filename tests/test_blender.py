@@ -318,7 +318,7 @@ def test_studio_offers_a_finished_brush_as_a_blender_asset_library(tmp_path, tin
     studio = Studio(tmp_path / "studio", model=str(tiny_model))
     settings = {"resolution": 128, "render_res": 32, "views": 1, "iterations": 2, "model": str(tiny_model),
                 "snapshot_every": 0, "half": False}
-    shape = (None, 1.0, 0.0, 0.0, 0.0, "spike", None, "blender")
+    shape = (None, 0.0, 0.0, "spike", None, "blender")  # strokes, lean direction and amount, start, upload, axes
     run = studio.submit_generate("A horn++ of a deer", shape, None, None, 1.0, settings)
     assert studio.runs.wait(run.id, timeout=300).state == "done"
     try:
