@@ -273,11 +273,13 @@ def test_page_paints_a_shape_and_mask_runs_and_the_cli_reproduces_it(server, bro
 
 
 def test_stop_resume_and_a_second_tab_sees_the_queue(server, browser, tmp_path):
-    TOTAL = 200  # iterations: enough that an idle machine is still running when Stop is clicked
+    # A run long enough that an idle machine is still running it when Stop is clicked: 200
+    # iterations at SMALL once took 8 s in CI and ended before the page showed it running
+    TOTAL, SLOWER = 200, {**SMALL, "resolution": 32, "render_res": 64, "views": 2}
     page = open_page(browser, server.url)
     page.fill("#prompt textarea", "a dragon scale")
     open_settings(page)
-    fill_settings(page, iterations=TOTAL, snapshot_every=5, **SMALL)
+    fill_settings(page, iterations=TOTAL, snapshot_every=5, **SLOWER)
     page.click("#run-generate")
     page.wait_for_function("document.querySelector('#progress').innerText.includes('running')", timeout=60_000)
     folder = latest_run(server.out)
