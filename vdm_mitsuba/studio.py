@@ -588,7 +588,8 @@ class Studio:
         """The runs panel for this tab's picked run; what did not change is skipped."""
         shown = dict(shown or {})
         choices = self._run_choices()
-        if not run_id and choices:
+        picked = bool(run_id)
+        if not picked and choices:
             run_id = choices[0][1]
         run = self.runs.runs.get(run_id)
         table = self._table()
@@ -620,7 +621,12 @@ class Studio:
                                                 visible=files[1])
         else:
             outputs["result"] = outputs["toml"] = gr.skip()
-        pick = gr.Dropdown(choices=choices, value=run_id) if shown.get("choices") != choices else gr.skip()
+        # A tick never sets a picked run's value: one that began before a click picked the new run
+        # would answer with the old one (a tab with no pick yet is given the newest).
+        if shown.get("choices") != choices or not picked:
+            pick = gr.Dropdown(choices=choices) if picked else gr.Dropdown(choices=choices, value=run_id)
+        else:
+            pick = gr.skip()
         shown["choices"] = choices
         library = self._library_items()
         gallery = library if shown.get("library") != library else gr.skip()
