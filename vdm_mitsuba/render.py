@@ -97,7 +97,7 @@ class NormalRenderer:
     views: N cameras per call.  resolution: R pixels square.  normal_space: see the module.
     static: the mesh does not move between calls (a fit's target, seen from new cameras each
             step): its positions are set on the first call only, since setting them makes
-            Mitsuba rebuild the scene, most of a render's cost (SPEC section 4).
+            Mitsuba rebuild the scene, most of a render's cost (docs/fit.md).
     """
 
     def __init__(self, faces: np.ndarray, vertex_count: int, resolution: int, views: int,

@@ -119,16 +119,19 @@ class Studio:
         """The ``eval`` figures of the finished brush ``run_id`` (``Brush.evaluate``) with its
         geometry CLIP score when the studio's CLIP loads, and a line on that score: its value, or
         why there is none (no prompt, --no-clip, or the CLIP's load error; the figures still come)."""
-        brush = Brush.load(self.finished(run_id).vdm)
+        brush, clip, missing = Brush.load(self.finished(run_id).vdm), None, None
         if self.clip is None:
-            return brush.evaluate(), "No CLIP score: the studio was started with --no-clip."
-        if brush.prompt is None:
-            return brush.evaluate(), "No CLIP score: a fitted brush has no prompt to score against."
-        try:
-            clip = api.cached_clip(self.clip, self.defaults.get("device", "cpu"), self._clips)
-        except InputError as err:
-            return brush.evaluate(), f"No CLIP score: {err}"
+            missing = "the studio was started with --no-clip."
+        elif brush.prompt is None:
+            missing = "a fitted brush has no prompt to score against."
+        else:
+            try:
+                clip = api.cached_clip(self.clip, self.defaults.get("device", "cpu"), self._clips)
+            except InputError as err:
+                missing = str(err)
         figures = brush.evaluate(clip=clip)
+        if clip is None:
+            return figures, f"No CLIP score: {missing}"
         views = len(figures["clip_views"])
         return figures, f"Geometry CLIP score {figures['clip_score']:.4f} ({clip.name}, {views} views)."
 
