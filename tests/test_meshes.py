@@ -3,7 +3,15 @@ import numpy as np
 import pytest
 
 from vdm_mitsuba.grid import grid_faces, grid_uvs, rest_positions
-from vdm_mitsuba.meshes import read_mesh, read_mesh_uvs, surface_distances, surface_points, write_mesh, write_ply
+from vdm_mitsuba.meshes import (
+    read_mesh,
+    read_mesh_uvs,
+    surface_distances,
+    surface_points,
+    symmetric_surface_distance,
+    write_mesh,
+    write_ply,
+)
 
 
 def test_ply_round_trip(tmp_path):
@@ -75,3 +83,9 @@ def test_glb_read_back_by_vtk_has_the_mesh_with_z_up_as_gltf_y_up(tmp_path):
     expected = np.stack([vertices[:, 0], vertices[:, 2], -vertices[:, 1]], axis=1)
     assert np.allclose(np.asarray(mesh.points), expected, atol=1e-6)
     assert np.array_equal(mesh.faces.reshape(-1, 4)[:, 1:], faces)
+
+
+def test_the_surface_distance_of_empty_regions_is_zero_not_an_error():
+    plane = (rest_positions(8), grid_faces(8))
+    none = np.zeros(64, bool)
+    assert symmetric_surface_distance(plane, plane, none, none) == {"mean": 0.0, "max": 0.0, "count": 0}

@@ -112,6 +112,8 @@ def surface_points(vertices: np.ndarray, faces: np.ndarray, count: int, seed: in
 
 def surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(P,) exact distance from each point to the nearest point of the triangle surface."""
+    if len(points) == 0:  # a target with nothing displaced: VTK's search fails on no points
+        return np.zeros(0)
     import pyvista as pv
 
     surface = pv.PolyData(np.asarray(vertices, np.float64), np.hstack([np.full((len(faces), 1), 3), faces]).astype(np.int64))
