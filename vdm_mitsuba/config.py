@@ -21,7 +21,7 @@ import tomli_w
 from .axes import PRESETS as AXES_PRESETS
 from .errors import InputError
 from .frame import MESH_FRAMES, UP_AXES
-from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES, NEGATIVE_PROMPT, PRECISIONS
+from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT, PRECISIONS
 from .vdm import MIN_RESOLUTION
 
 LAPLACIANS = ("cotangent", "combinatorial")
@@ -33,10 +33,15 @@ NORMAL_SPACES = ("release", "camera", "world")
 DEVICES = ("cpu", "cuda")
 
 
-def option(default, flag: str, help: str, choices: tuple = None, invert: bool = False):
+def option(default, flag: str, label: str, help: str, choices: tuple = None, invert: bool = False,
+           limits: tuple = (None, None)):
     """A config field that is also a run option: CLI ``flag``, API keyword ``flag`` with dashes as
-    underscores (``--lambda`` -> ``lam``). ``invert``: a switch that sets the field to False."""
-    return field(default=default, metadata={"flag": flag, "help": help, "choices": choices, "invert": invert})
+    underscores (``--lambda`` -> ``lam``), ``label`` its name for people (the studio's field).
+    ``invert``: a switch that sets the field to False. ``limits``: the (lowest, highest) value
+    the field's check accepts, for a form's number input (None: no limit; an open bound is
+    refused by the check itself)."""
+    return field(default=default, metadata={"flag": flag, "label": label, "help": help, "choices": choices,
+                                            "invert": invert, "limits": limits})
 
 
 def flag_keyword(flag: str) -> str:
@@ -77,13 +82,15 @@ def check_device_precision(device: str, precision: str | None = None) -> None:
 class GridConfig:
     """The VDM grid: resolution (pixels = vertices per side), initial shape and region mask."""
 
-    resolution: int = option(512, "--resolution", "VDM pixels per side")
-    init: str = option("zero", "--init", "initial shape: zero, spike, or an EXR VDM / PNG shape map")
-    init_axes: str = option("blender", "--init-axes", "channels of an --init file: blender (R = X, G = Y, "
-                            "B = normal) or text2vdm (the authors' shape maps and EXRs)", AXES_PRESETS[:2])
-    mask: str = option("", "--mask", "grey PNG region mask, white = free to move (square)")
-    mask_ratio: float = option(1.0, "--mask-ratio", "fraction of the iterations during which the mask holds "
-                               "(0.5 for surface details, 1 for geometric structures)")
+    resolution: int = option(512, "--resolution", "Brush size (px)", "VDM pixels per side",
+                             limits=(MIN_RESOLUTION, None))
+    init: str = option("zero", "--init", "Start from", "initial shape: zero, spike, or an EXR VDM / PNG shape map")
+    init_axes: str = option("blender", "--init-axes", "Its channels", "channels of an --init file: blender "
+                            "(R = X, G = Y, B = normal) or text2vdm (the authors' shape maps and EXRs)",
+                            AXES_PRESETS[:2])
+    mask: str = option("", "--mask", "Region mask", "grey PNG region mask, white = free to move (square)")
+    mask_ratio: float = option(1.0, "--mask-ratio", "Mask ratio", "fraction of the iterations during which the "
+                               "mask holds (0.5 for surface details, 1 for geometric structures)", limits=(0, 1))
 
     def __post_init__(self):
         _require(isinstance(self.resolution, int) and self.resolution >= MIN_RESOLUTION, "grid", "resolution",
@@ -99,19 +106,21 @@ class GridConfig:
 class RenderConfig:
     """Cameras and normal maps per iteration (paper section 4; radius and fov from the release)."""
 
-    resolution: int = option(512, "--render-res", "normal-map pixels per side")
-    views: int = option(4, "--views", "cameras per iteration")
+    resolution: int = option(512, "--render-res", "Render size (px)", "normal-map pixels per side",
+                             limits=(MIN_RESOLUTION, None))
+    views: int = option(4, "--views", "Views per step", "cameras per iteration", limits=(1, None))
     fov: float = 45.0  # degrees
     radius: float = 2.8  # brush radii from the centre
     # Degrees above the brush plane; the release's sample_view_obj (the paper's text says 0 to 60).
     # Below 0 looks under overhangs past the plane's edge: for fit only, generate's guidance
     # expects views from above.
-    elevation_min: float = option(10.0, "--elevation-min", "lowest camera elevation, degrees (negative: from "
-                                  "below the plane, fit only)")
-    elevation_max: float = option(60.0, "--elevation-max", "highest camera elevation, degrees")
-    device: str = option("cpu", "--device", "cpu (Mitsuba llvm) or cuda (Mitsuba cuda)", ("cpu", "cuda"))
-    normal_space: str = option("release", "--normal-space", "normal maps: release (the authors' first-view clip "
-                               "space), camera (each view's) or world", NORMAL_SPACES)
+    elevation_min: float = option(10.0, "--elevation-min", "Lowest camera (degrees)", "lowest camera elevation, "
+                                  "degrees (negative: from below the plane, fit only)", limits=(-89, 89))
+    elevation_max: float = option(60.0, "--elevation-max", "Highest camera (degrees)", "highest camera elevation, "
+                                  "degrees", limits=(-89, 89))
+    device: str = option("cpu", "--device", "Device", "cpu (Mitsuba llvm) or cuda (Mitsuba cuda)", DEVICES)
+    normal_space: str = option("release", "--normal-space", "Normal maps", "normal maps: release (the authors' "
+                               "first-view clip space), camera (each view's) or world", NORMAL_SPACES)
 
     def __post_init__(self):
         _require(isinstance(self.resolution, int) and self.resolution >= MIN_RESOLUTION, "render", "resolution",
@@ -138,23 +147,27 @@ class RenderConfig:
 class OptimConfig:
     """Sobolev-preconditioned uniform Adam (authors' release: lr 0.005, x0.9 / 500, clip 20, seed 201)."""
 
-    iterations: int = option(10000, "--iterations", "optimisation steps")
-    lr: float = option(0.005, "--lr", "learning rate on u")
-    lam: float = option(15.0, "--lambda", "Sobolev lambda of (I + lambda L)")
-    laplacian: str = option("cotangent", "--laplacian", "of the initial mesh, as in the release; or combinatorial",
-                            LAPLACIANS)
+    iterations: int = option(10000, "--iterations", "Iterations", "optimisation steps", limits=(1, None))
+    lr: float = option(0.005, "--lr", "Learning rate", "learning rate on u", limits=(0, None))
+    lam: float = option(15.0, "--lambda", "Smoothness (Sobolev lambda)", "Sobolev lambda of (I + lambda L)",
+                        limits=(0, None))
+    laplacian: str = option("cotangent", "--laplacian", "Laplacian", "of the initial mesh, as in the release; or "
+                            "combinatorial", LAPLACIANS)
     lr_decay: float = 0.9
     lr_decay_every: int = 500
     grad_clip: float = 20.0  # max gradient norm on u
-    seed: int = option(201, "--seed", "random seed (the authors')")
+    seed: int = option(201, "--seed", "Seed", "random seed (the authors')")
     # Baseline, not the method: weight W of W * sum_i |(L (v - v0))_i|^2 added to the loss, L the
     # Laplacian above, v0 the initial grid (vdm_mitsuba.regularize); meant with lam = 0. 0 = off.
-    laplacian_reg: float = option(0.0, "--laplacian-reg", "add W * sum |L (v - v0)|^2 to the loss: the "
-                                  "regularised baseline, with --lambda 0 (0 = off)")
-    coarse_resolution: int = option(0, "--coarse-res", "coarse to fine: start on --resolution halved as often as "
-                                    "it stays at least this, doubling it level by level (0 = off)")
-    final_share: float = option(0.5, "--final-share", "with --coarse-res, the fraction of the iterations run "
-                                "at the final resolution (the coarser levels share the rest)")
+    laplacian_reg: float = option(0.0, "--laplacian-reg", "Laplacian penalty (baseline)", "add W * sum "
+                                  "|L (v - v0)|^2 to the loss: the regularised baseline, with --lambda 0 (0 = off)",
+                                  limits=(0, None))
+    coarse_resolution: int = option(0, "--coarse-res", "Start coarse from (px; 0 = off)", "coarse to fine: start "
+                                    "on --resolution halved as often as it stays at least this, doubling it level "
+                                    "by level (0 = off)", limits=(0, None))
+    final_share: float = option(0.5, "--final-share", "Share at full size", "with --coarse-res, the fraction of the "
+                                "iterations run at the final resolution (the coarser levels share the rest)",
+                                limits=(0, 1))
 
     def __post_init__(self):
         _require(isinstance(self.iterations, int) and self.iterations >= 1, "optim", "iterations", self.iterations,
@@ -193,16 +206,19 @@ class FitConfig:
     """
 
     target: str = ""
-    match: str = option("both", "--match", "match the target's normal maps, its surface, or both", MATCHES)
+    match: str = option("both", "--match", "Match", "match the target's normal maps, its surface, or both",
+                        MATCHES)
     surface_weight: float = 1.0
-    method: str = option("auto", "--method", "bake (exact, from the mesh's UVs), parameterise (exact, through a "
-                         "computed map of a sculpted plane), optimise, or auto: the first the mesh allows", FIT_METHODS)
-    surface_samples: int = option(0, "--surface-samples", "grid vertices and target points the surface term "
-                                  "draws per iteration, each way (0 = all)")
-    mesh_frame: str = option("auto", "--mesh-frame", "a mesh's frame: auto (up axis, centre and size read from its "
-                             "boundary ring) or brush (as it is: base on z = 0, +Z up, 1 unit = 1 radius)", MESH_FRAMES)
-    up_axis: str = option("auto", "--up-axis", "a mesh's up axis (auto: read from its boundary ring; with "
-                          "--mesh-frame brush the mesh is only turned)", UP_AXES)
+    method: str = option("auto", "--method", "Route", "bake (exact, from the mesh's UVs), parameterise (exact, "
+                         "through a computed map of a sculpted plane), optimise, or auto: the first the mesh allows",
+                         FIT_METHODS)
+    surface_samples: int = option(0, "--surface-samples", "Surface samples (0 = all)", "grid vertices and target "
+                                  "points the surface term draws per iteration, each way (0 = all)", limits=(0, None))
+    mesh_frame: str = option("auto", "--mesh-frame", "Mesh frame", "a mesh's frame: auto (up axis, centre and size "
+                             "read from its boundary ring) or brush (as it is: base on z = 0, +Z up, 1 unit = 1 "
+                             "radius)", MESH_FRAMES)
+    up_axis: str = option("auto", "--up-axis", "Up axis", "a mesh's up axis (auto: read from its boundary ring; "
+                          "with --mesh-frame brush the mesh is only turned)", UP_AXES)
 
     def __post_init__(self):
         _require(isinstance(self.target, str), "fit", "target", self.target, "a file path")
@@ -225,14 +241,17 @@ class GuidanceConfig:
     """
 
     prompt: str = ""
-    name: str = option("se-sds", "--guidance", "se-sds (Compel-weighted, the paper's), sds or csd", GUIDANCE_NAMES)
-    model: str = option(DEFAULT_MODEL, "--model", "Stable Diffusion hub id or local diffusers folder")
-    cfg_scale: float = option(100.0, "--cfg-scale", "classifier-free guidance scale")
-    use_template: bool = option(True, "--no-template", "use the prompt as given, without the authors' "
-                                "'a DSLR normal map of a ...' template", invert=True)
-    negative_prompt: str = option(NEGATIVE_PROMPT, "--negative-prompt", "unconditional prompt")
-    precision: str = option("fp32", "--precision", "UNet/VAE numbers: fp32 (as the authors run), bf16 (about "
-                            "halves CPU time) or fp16 (CUDA)", PRECISIONS)
+    name: str = option("se-sds", "--guidance", "Guidance", "se-sds (Compel-weighted, the paper's), sds or csd",
+                       GUIDANCE_NAMES)
+    model: str = option(DEFAULT_MODEL, "--model", "Diffusion model", "Stable Diffusion hub id or local diffusers "
+                        "folder")
+    cfg_scale: float = option(100.0, "--cfg-scale", "Guidance scale (CFG)", "classifier-free guidance scale",
+                              limits=(0, MAX_CFG_SCALE))
+    use_template: bool = option(True, "--no-template", "Prompt as written (no template)", "use the prompt as "
+                                "given, without the authors' 'a DSLR normal map of a ...' template", invert=True)
+    negative_prompt: str = option(NEGATIVE_PROMPT, "--negative-prompt", "Negative prompt", "unconditional prompt")
+    precision: str = option("fp32", "--precision", "Precision", "UNet/VAE numbers: fp32 (as the authors run), "
+                            "bf16 (about halves CPU time) or fp16 (CUDA)", PRECISIONS)
 
     def __post_init__(self):
         _require(isinstance(self.prompt, str) and bool(self.prompt.strip()), "guidance", "prompt", self.prompt,
@@ -353,6 +372,8 @@ COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 400, "lr": 0.03, "lam": 7.5,
                             "render": {"resolution": 256, "normal_space": "world", "elevation_min": -10.0},
                             "fit": {"surface_samples": 16384}},
                     "generate": {}}
+# generate's guidance sees the brush from above (RunConfig's check); fit may look from below.
+COMMAND_LIMITS = {"generate": {"render": {"elevation_min": (0, 89), "elevation_max": (0, 89)}}, "fit": {}}
 
 
 class RunOption(NamedTuple):
@@ -364,9 +385,11 @@ class RunOption(NamedTuple):
     field: str
     type: type
     default: object  # the command's default
+    label: str  # for people, as a form names it
     help: str
     choices: tuple | None
     invert: bool  # a switch: given, it sets the field to False
+    limits: tuple  # (lowest, highest) value the command accepts; None for no limit
 
     def parse(self, text: str):
         """The keyword's value written as ``text`` (a prompt file's override, a form's field, a
@@ -393,8 +416,9 @@ def run_options(command: str) -> list[RunOption]:
             flag = f.metadata["flag"]
             keyword = flag_keyword(flag)
             default = COMMAND_DEFAULTS[command].get(section, {}).get(f.name, f.default)
-            options.append(RunOption(keyword, flag, section, f.name, f.type, default, f.metadata["help"],
-                                     f.metadata["choices"], f.metadata["invert"]))
+            limits = COMMAND_LIMITS[command].get(section, {}).get(f.name, f.metadata["limits"])
+            options.append(RunOption(keyword, flag, section, f.name, f.type, default, f.metadata["label"],
+                                     f.metadata["help"], f.metadata["choices"], f.metadata["invert"], limits))
     return options
 
 

@@ -11,9 +11,9 @@ import importlib
 
 _PUBLIC = {
     "DEFAULT_MODEL": "defaults", "GUIDANCE_NAMES": "defaults", "NEGATIVE_PROMPT": "defaults",
-    "PRECISIONS": "defaults", "TEMPLATE": "defaults",
+    "MAX_CFG_SCALE": "defaults", "PRECISIONS": "defaults", "TEMPLATE": "defaults",
     "DiffusionComponents": "models", "load_components": "models", "model_dtype": "models",
-    "CSD": "sds", "MAX_CFG_SCALE": "sds", "check_inputs": "sds", "SDS": "sds", "ScoreDistillation": "sds",
+    "CSD": "sds", "check_inputs": "sds", "SDS": "sds", "ScoreDistillation": "sds",
     "distillation_loss": "sds",
     "make_guidance": "sds", "sample_timestep": "sds", "timestep_bounds": "sds",
     "tiny_components": "tiny",

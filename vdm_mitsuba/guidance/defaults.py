@@ -21,6 +21,7 @@ TEMPLATE = ("a DSLR normal map of a {prompt}, 3d model, best quality, high quali
             "extremely detailed, good geometry")
 NEGATIVE_PROMPT = "worst quality, low quality, bad geometry"
 GUIDANCE_NAMES = ("se-sds", "sds", "csd")
+MAX_CFG_SCALE = 1000.0  # guidance scales run up to it (the paper's is 100)
 # The UNet's and VAE's number format. fp32, as the authors' release runs them (sd.py loads the
 # model without a dtype): with CFG 100 the difference of two noise predictions is amplified a
 # hundredfold, and the VAE's backward has no loss scaling. bf16 about halves the CPU's guidance

@@ -14,10 +14,8 @@ import torch.nn.functional as F
 from ..errors import InputError
 from ..step import Step
 from . import prompts
-from .defaults import DEFAULT_MODEL, GUIDANCE_NAMES, NEGATIVE_PROMPT
+from .defaults import DEFAULT_MODEL, GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT
 from .models import DiffusionComponents
-
-MAX_CFG_SCALE = 1000.0
 
 
 def timestep_bounds(progress: float) -> tuple[float, float]:

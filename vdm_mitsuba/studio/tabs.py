@@ -14,55 +14,29 @@ from ..checks import check_target
 from ..config import run_options
 from ..errors import InputError
 from ..guidance.prompts import check_guidance_prompt, weighted_fragments
-from ..guidance.sds import MAX_CFG_SCALE
 from ..initial import load_initial_vdm, region_mask
 from ..jobs import QUEUED, RUNNING
 from ..meshes import MESH_SUFFIXES
 from ..shape import CANVAS, MAX_STRENGTH, ShapeRequest
-from ..vdm import MIN_RESOLUTION
 from .canvas import shape_canvas
 from .service import StudioService, evaluation_table
 from .views import BACKGROUND, write_view
 
 PREVIEW_RESOLUTION = 128  # VDM pixels per side of the 3D view that follows the strokes
 SHAPE_FIELDS = ("init", "init_axes", "mask", "mask_ratio")  # grid options the shape and mask panels set
-# Each run option's label on the page and the CLI's limits for it (vdm_mitsuba.config checks the
-# same; tests/test_studio_service.py holds each bound against them); None: no limit.
-FIELDS = {
-    "resolution": ("Brush size (px)", MIN_RESOLUTION, None),
-    "render_res": ("Render size (px)", MIN_RESOLUTION, None),
-    "views": ("Views per step", 1, None),
-    "elevation_min": ("Lowest camera (degrees)", 0, 89),
-    "elevation_max": ("Highest camera (degrees)", 0, 89),
-    "device": ("Device", None, None),
-    "normal_space": ("Normal maps", None, None),
-    "iterations": ("Iterations", 1, None),
-    "lr": ("Learning rate", 0, None),
-    "lam": ("Smoothness (Sobolev lambda)", 0, None),
-    "laplacian": ("Laplacian", None, None),
-    "seed": ("Seed", None, None),
-    "laplacian_reg": ("Laplacian penalty (baseline)", 0, None),
-    "coarse_res": ("Start coarse from (px; 0 = off)", 0, None),
-    "final_share": ("Share at full size", 0, 1),
-    "guidance": ("Guidance", None, None),
-    "model": ("Diffusion model", None, None),
-    "cfg_scale": ("Guidance scale (CFG)", 0, MAX_CFG_SCALE),
-    "no_template": ("Prompt as written (no template)", None, None),
-    "negative_prompt": ("Negative prompt", None, None),
-    "precision": ("Precision", None, None),
-    "match": ("Match", None, None),
-    "method": ("Route", None, None),
-    "surface_samples": ("Surface samples (0 = all)", 0, None),
-    "snapshot_every": ("Snapshot every (iterations)", 0, None),
-    "half": ("Half-float EXR", None, None),
-}
-FIT_FIELDS = {**FIELDS, "elevation_min": ("Lowest camera (degrees)", -89, 89),  # fit may look from below
-              "elevation_max": ("Highest camera (degrees)", -89, 89)}
+# The output options beside the run options (vdm_mitsuba.jobs.RunFolder checks them): label, limits.
+OUTPUT_FIELDS = {"snapshot_every": ("Snapshot every (iterations)", (0, None)), "half": ("Half-float EXR", (None, None))}
+LABELS = {**{option.keyword: option.label for command in ("generate", "fit") for option in run_options(command)},
+          **{keyword: label for keyword, (label, _) in OUTPUT_FIELDS.items()}}
 
 
 def field_limits(command: str) -> dict:
-    """FIELDS as ``command`` (generate or fit) has them."""
-    return FIT_FIELDS if command == "fit" else FIELDS
+    """(label, lowest, highest) of each field of ``command``'s form, by API keyword: the run
+    options' own (vdm_mitsuba.config) and the output options'; None for no limit."""
+    return {**{option.keyword: (option.label, *option.limits) for option in run_options(command)},
+            **{keyword: (label, *limits) for keyword, (label, limits) in OUTPUT_FIELDS.items()}}
+
+
 SETTINGS = "Settings (the command line's defaults; each flag in small type)"
 AXES_NOTE = "Axes at the corner: red +X (a lean of 0 degrees), green +Y, blue +Z (the normal)."
 CSS = """
@@ -98,8 +72,8 @@ def page_words(err: InputError, labels: bool = True) -> str:
     label rather than its API keyword (``Iterations = 0: ...``, not ``iterations = 0: ...``)."""
     message = re.sub(re.escape(gr.utils.get_upload_folder()) + r"/[0-9a-f]+/", "", str(err))
     keyword = getattr(err, "keyword", None)
-    if labels and keyword in FIELDS and message.startswith(f"{keyword} = "):
-        message = FIELDS[keyword][0] + message[len(keyword):]
+    if labels and keyword in LABELS and message.startswith(f"{keyword} = "):
+        message = LABELS[keyword] + message[len(keyword):]
     return message
 
 
@@ -150,18 +124,17 @@ def check_upload(check):
 
 def settings_form(service: StudioService, command: str) -> dict:
     """One input per run option of ``command`` (vdm_mitsuba.config.run_options), labelled for
-    people with the option's help and its flag in small type, within the CLI's limits (FIELDS),
-    and the output options; keyed by API keyword. The switches get a row of their own (among
+    people with the option's label, help and flag (in small type), within its limits, and the
+    output options; keyed by API keyword. The switches get a row of their own (among
     the fields, a checkbox's label wraps one word a line)."""
-    fields, switches, limits = {}, [], field_limits(command)
+    fields, switches = {}, []
     with gr.Row():
         for option in run_options(command):
             if option.section == "grid" and option.field in SHAPE_FIELDS:
                 continue
             default = service.defaults.get(option.keyword, option.default)
-            label, low, high = limits.get(option.keyword, (option.flag.lstrip("-").replace("-", " ").capitalize(),
-                                                           None, None))
-            common = {"label": label, "info": f"{option.help} · {option.flag}",
+            low, high = option.limits
+            common = {"label": option.label, "info": f"{option.help} · {option.flag}",
                       "elem_id": f"{command}-{option.keyword}", "min_width": 220}
             if option.invert:
                 switches.append((option.keyword, common))
@@ -172,7 +145,7 @@ def settings_form(service: StudioService, command: str) -> dict:
                                                    minimum=low, maximum=high, **common)
             else:
                 fields[option.keyword] = gr.Textbox(default, **common)
-        label, low, _ = limits["snapshot_every"]
+        label, (low, _) = OUTPUT_FIELDS["snapshot_every"]
         fields["snapshot_every"] = gr.Number(SNAPSHOT_EVERY[command], precision=0, minimum=low, label=label,
                                              info="iterations between snapshots and checkpoints (0: none) · "
                                                   "--snapshot-every", elem_id=f"{command}-snapshot_every",
@@ -180,7 +153,7 @@ def settings_form(service: StudioService, command: str) -> dict:
     with gr.Row():
         for keyword, common in switches:
             fields[keyword] = gr.Checkbox(False, **common)
-        fields["half"] = gr.Checkbox(False, label=limits["half"][0], info="write a half-float EXR · --half",
+        fields["half"] = gr.Checkbox(False, label=LABELS["half"], info="write a half-float EXR · --half",
                                      elem_id=f"{command}-half", min_width=220)
     return fields
 
