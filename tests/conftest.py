@@ -91,7 +91,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")  # a function, no state: module-scoped servers use it too
 def free_port():
     """``free_port()``: a TCP port on 127.0.0.1 that nothing listens on now (a Ray head, a studio
     server); call it again for another."""

@@ -4,7 +4,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -34,17 +33,11 @@ CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-network
 pytestmark = pytest.mark.usefixtures("one_thread")
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class Server:
     """A studio in its own process (as a user starts it), stopped with SIGTERM."""
 
-    def __init__(self, out: Path, model: Path, clip: Path):
-        self.out, self.clip, self.port = out, clip, free_port()
+    def __init__(self, out: Path, model: Path, clip: Path, port: int):
+        self.out, self.clip, self.port = out, clip, port
         env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
         self.process = subprocess.Popen([sys.executable, "-m", "vdm_mitsuba.cli", "studio", "--port", str(self.port),
                                          "--out", str(out), "--model", str(model), "--clip", str(clip)], env=env,
@@ -66,8 +59,8 @@ class Server:
 
 
 @pytest.fixture(scope="module")
-def server(tiny_model, clip_folder, tmp_path_factory):
-    server = Server(tmp_path_factory.mktemp("studio") / "out", tiny_model, clip_folder)
+def server(tiny_model, clip_folder, tmp_path_factory, free_port):
+    server = Server(tmp_path_factory.mktemp("studio") / "out", tiny_model, clip_folder, free_port())
     yield server
     server.stop()
 
@@ -492,11 +485,11 @@ def test_api_generate_and_fit_through_gradio_client(server, tmp_path):
         client.predict("a horn", lr=0, api_name="/generate", **SMALL)
 
 
-def test_sigterm_keeps_the_checkpoint_and_a_restart_offers_resume(tiny_model, browser, tmp_path):
+def test_sigterm_keeps_the_checkpoint_and_a_restart_offers_resume(tiny_model, browser, tmp_path, free_port):
     from gradio_client import Client
 
     out, missing = tmp_path / "out", tmp_path / "no-clip-here"  # a CLIP that is not there
-    server = Server(out, tiny_model, missing)
+    server = Server(out, tiny_model, missing, free_port())
     try:
         Client(server.url, verbose=False).submit("a horn", iterations=150, snapshot_every=0, api_name="/generate",
                                                  **SMALL)
@@ -513,7 +506,7 @@ def test_sigterm_keeps_the_checkpoint_and_a_restart_offers_resume(tiny_model, br
     assert state["state"] == "interrupted" and (folder / "brush.checkpoint.npz").is_file(), output
     assert not (folder / "brush.exr").exists()
 
-    again = Server(out, tiny_model, missing)
+    again = Server(out, tiny_model, missing, free_port())
     try:
         page = open_page(browser, again.url)
         page.wait_for_function("document.querySelector('#queue').innerText.includes('interrupted')")
