@@ -151,6 +151,15 @@ def test_brush_load_save_mesh_preview_stamp_export_evaluate(tmp_path):
     assert figures["self_intersection"] == 0 and figures["border_zero"] and figures["clip_score"] is None
 
 
+def test_a_brush_shows_its_size_height_and_origin_not_its_pixels(guide, tmp_path):
+    brush = vm.generate("a horn", guide=guide, iterations=2, out=tmp_path / "h.exr", **SMALL)
+    height = f"{brush.vdm[..., 2].max():.3g}"
+    assert repr(brush) == f"Brush(16x16 px, height up to {height} radii, prompt 'a horn', {tmp_path / 'h.exr'})"
+    bump = np.zeros((32, 32, 3), np.float32)
+    bump[16, 16, 2] = 0.5
+    assert repr(vm.Brush(bump)) == "Brush(32x32 px, height up to 0.5 radii, no run config)"
+
+
 def test_newline_prompt_brush_resumes_and_evaluates(guide, tmp_path):
     brush = vm.generate("A horn\nof a deer", guide=guide, iterations=2, out=tmp_path / "n.exr", **SMALL)
     assert RunConfig.load(tmp_path / "n.toml").guidance.prompt == "A horn\nof a deer"

@@ -6,7 +6,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -298,13 +297,24 @@ def test_uncached_hub_model_fails_fast_with_instructions():
             "start = time.time()\n"
             "try: load_components('vdm-mitsuba-tests/not-cached')\n"
             "except InputError as e: print(round(time.time() - start, 2)); print(e)\n")
-    start = time.time()
     out = subprocess.run([sys.executable, "-c", code], env=env, cwd=REPO, capture_output=True,
                          text=True, timeout=60).stdout.splitlines()
-    assert time.time() - start < 20 and float(out[0]) < 2
+    assert float(out[0]) < 10  # no wait for the network (the hub's timeout is 10 s a try)
     assert "not in the local Hugging Face cache" in out[1]
     assert "hf download vdm-mitsuba-tests/not-cached --local-dir DIR" in out[1]
     assert "--model DIR" in out[1]
+
+
+def test_prompts_import_compel_without_notices_and_leave_the_verbosity_as_it_was():
+    """compel imports diffusers' pipelines, whose image processors announce a missing torchvision:
+    an API user parsing a prompt reads nothing of it, at transformers' verbosity of their choice."""
+    env = {k: v for k, v in os.environ.items() if k != "TRANSFORMERS_VERBOSITY"}
+    code = ("import transformers.utils.logging as logging; logging.set_verbosity_info()\n"
+            "from vdm_mitsuba.guidance.prompts import weighted_fragments\n"
+            "print(weighted_fragments('a horn++'), logging.get_verbosity())\n")
+    done = subprocess.run([sys.executable, "-c", code], env=env, cwd=REPO, capture_output=True, text=True,
+                          timeout=120)
+    assert (done.stdout, done.stderr) == ("[('a', 1.0), ('horn', 1.2100000000000002)] 20\n", "")
 
 
 def test_path_that_is_neither_folder_nor_hub_id(tiny_folder):

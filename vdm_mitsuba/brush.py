@@ -42,6 +42,14 @@ class Brush:
     def __post_init__(self):
         self.vdm = check_vdm(self.vdm, "Brush.vdm")
 
+    def __repr__(self) -> str:
+        """What a console shows (not the million numbers of ``vdm``): size, height, origin."""
+        made = f"prompt {self.prompt!r}" if self.prompt else "fit" if self.config is not None and \
+            self.config.fit is not None else "no run config"
+        where = f", {self.path}" if self.path is not None else ""
+        return f"Brush({self.resolution}x{self.resolution} px, height up to {self.vdm[..., 2].max():.3g} radii, " \
+               f"{made}{where})"
+
     @property
     def resolution(self) -> int:
         return self.vdm.shape[0]

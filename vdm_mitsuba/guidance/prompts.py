@@ -9,11 +9,10 @@ Compel parses almost anything without complaint (``(horn`` becomes the literal t
 ``check_syntax`` checks it first and names what it expected. ``flag`` in the checks is the name
 an error starts with: an API keyword such as ``prompt``, which the CLI turns into its flag.
 """
+import functools
 import re
 
 import torch
-from compel import Compel, ReturnedEmbeddingsType
-from compel.prompt_parser import FlattenedPrompt, Fragment, PromptParser
 
 from ..errors import InputError
 from .defaults import TEMPLATE
@@ -26,6 +25,23 @@ _AFTER_GROUP = re.compile(r"\)([^\s,)\"]*?)[.;:!?]?(?=[\s,)\"]|$)")
 _WEIGHT = re.compile(r"\++|-+|\d+(\.\d*)?|\.\d+")
 _MIXED_SIGNS = re.compile(r"\w[+-]*(\+-|-\+)")
 _COLON_WEIGHT = re.compile(r":\s*[\d.]+\s*\)")
+
+
+@functools.cache
+def compel_package():
+    """The compel package (its prompt_parser loaded), imported with transformers' notices held
+    back: compel imports diffusers' pipelines, whose image processors (unused here) announce on
+    import that torchvision is missing. The verbosity is the caller's again afterwards."""
+    import transformers.utils.logging as logging
+
+    verbosity = logging.get_verbosity()
+    logging.set_verbosity_error()
+    try:
+        import compel
+        import compel.prompt_parser
+    finally:
+        logging.set_verbosity(verbosity)
+    return compel
 
 
 def apply_template(prompt: str, use_template: bool = True) -> str:
@@ -82,21 +98,23 @@ def weighted_fragments(text: str) -> list[tuple[str, float]]:
 
     "a dragon horn++" -> [("a dragon", 1.0), ("horn", 1.21)].
     """
-    conjunction = PromptParser().parse_conjunction(text)
+    parser = compel_package().prompt_parser
+    conjunction = parser.PromptParser().parse_conjunction(text)
     (prompt,) = conjunction.prompts
-    assert isinstance(prompt, FlattenedPrompt) and conjunction.weights == [1.0]
-    assert all(type(f) is Fragment for f in prompt.children)
+    assert isinstance(prompt, parser.FlattenedPrompt) and conjunction.weights == [1.0]
+    assert all(type(f) is parser.Fragment for f in prompt.children)
     return [(f.text, f.weight) for f in prompt.children]
 
 
 def has_weighting(text: str) -> bool:
     """Whether Compel would weight any part of ``text`` differently from 1."""
+    parser = compel_package().prompt_parser
     try:
-        conjunction = PromptParser().parse_conjunction(text)
-    except (ValueError, PromptParser.ParsingException):  # e.g. "(a, b).blend(x, y)"
+        conjunction = parser.PromptParser().parse_conjunction(text)
+    except (ValueError, parser.PromptParser.ParsingException):  # e.g. "(a, b).blend(x, y)"
         return False  # Compel cannot read it either: plain text
     return len(conjunction.prompts) != 1 or conjunction.weights != [1.0] or any(
-        type(f) is not Fragment or f.weight != 1.0 for f in conjunction.prompts[0].children)
+        type(f) is not parser.Fragment or f.weight != 1.0 for f in conjunction.prompts[0].children)
 
 
 def check_length(tokenizer, pieces: list[str], flag: str, prompt: str, templated: bool) -> None:
@@ -132,6 +150,7 @@ def encode_weighted(components: DiffusionComponents, text: str) -> torch.Tensor:
     LAST_HIDDEN_STATES_NORMALIZED is Compel's choice for SD <= 2.1 (the final layer norm's
     output, which is what SD was trained on).
     """
-    compel = Compel(tokenizer=components.tokenizer, text_encoder=components.text_encoder,
-                    returned_embeddings_type=ReturnedEmbeddingsType.LAST_HIDDEN_STATES_NORMALIZED)
-    return compel(text)
+    package = compel_package()
+    weighting = package.Compel(tokenizer=components.tokenizer, text_encoder=components.text_encoder,
+                               returned_embeddings_type=package.ReturnedEmbeddingsType.LAST_HIDDEN_STATES_NORMALIZED)
+    return weighting(text)
