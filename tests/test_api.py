@@ -97,6 +97,17 @@ def test_fit_from_a_vdm_array_writes_its_target_and_the_cli_reproduces_it(tmp_pa
     assert np.array_equal(read_exr(tmp_path / "a.exr"), read_exr(tmp_path / "b.exr"))
 
 
+def test_a_fit_reads_its_target_file_once(tmp_path, monkeypatch):
+    """check_run reads the target to check it, and the fit goes on with what it read."""
+    from vdm_mitsuba import fitting
+
+    vm.Brush(spike_vdm(16) * 0.5).save(tmp_path / "t.exr")
+    reads, load_target = [], fitting.load_target
+    monkeypatch.setattr(fitting, "load_target", lambda path, fit: reads.append(path) or load_target(path, fit))
+    vm.fit(tmp_path / "t.exr", iterations=1, resolution=16, render_res=32, views=1)
+    assert reads == [str(tmp_path / "t.exr")]
+
+
 def test_fit_from_a_mesh_pair_in_memory_writes_nothing(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     vertices, faces = vm.Brush(spike_vdm(16) * 0.5).mesh()

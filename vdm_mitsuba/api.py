@@ -158,11 +158,12 @@ def fit(target, *, config=None, out=None, half: bool = False, snapshot_every: in
     if in_memory is None and not run_config.fit.target:
         raise InputError("fit: expected a target (a path, a VDM array or a (vertices, faces) pair)")
     outputs = _folder(out, half, snapshot_every, checkpoint, resume)
-    check_run("fit", run_config)
+    read = check_run("fit", run_config)  # a path's target, read once
     if in_memory is not None and out is not None:  # written beside the brush and read back, so OUT.toml reproduces it
         run_config = resolve_config("fit", str(_write_target(Path(out), target)), config, **options)
-        in_memory = None
-    return fit_from_config(run_config, outputs, callback, in_memory, recorded_threads(config))
+        in_memory = read = None
+    return fit_from_config(run_config, outputs, callback, read if in_memory is None else in_memory,
+                           recorded_threads(config))
 
 
 def _write_target(out: Path, target) -> Path:

@@ -12,10 +12,11 @@ from .errors import InputError
 COMMANDS = ("generate", "fit")
 
 
-def check_run(command: str, config: RunConfig) -> None:
+def check_run(command: str, config: RunConfig):
     """Refuses a ``generate`` or ``fit`` run of ``config`` that would fail on its inputs: the
     config's sections (each field is checked where it is built), the guidance's prompt, CFG scale
-    and negative prompt (no model needed), and the files it reads (init, mask, fit's target)."""
+    and negative prompt (no model needed), and the files it reads (init, mask, fit's target).
+    Returns fit's target as read (``check_target``), so the fit need not read it again; else None."""
     from .initial import initial_vdm, load_mask
 
     if command not in COMMANDS:
@@ -25,18 +26,20 @@ def check_run(command: str, config: RunConfig) -> None:
     section = "guidance" if command == "generate" else "fit"
     if getattr(config, section) is None:
         raise InputError(f"{command}: expected a config with a [{section}] section")
+    target = None
     if command == "generate":
         from .guidance import check_inputs
 
         g = config.guidance
         check_inputs(g.name, g.prompt, g.cfg_scale, g.negative_prompt)
     elif config.fit.target:
-        check_target(config.fit.target, config.fit)
+        target = check_target(config.fit.target, config.fit)
     grid = config.grid
     if grid.init not in ("zero", "spike"):
         initial_vdm(grid.init, grid.resolution, grid.init_axes)
     if grid.mask:
         load_mask(grid.mask, grid.resolution)
+    return target
 
 
 def check_target(target, fit: FitConfig | None = None):

@@ -26,7 +26,7 @@ def recorded_run(command: str, config: RunConfig, folder: RunFolder, guide=None,
     from .api import fit_from_config, generate_from_config
     from .checks import check_run
 
-    check_run(command, config)
+    target = check_run(command, config)  # fit's, read once
     total = config.optim.iterations
     folder.write_status(RUNNING, 0, total)
 
@@ -38,7 +38,7 @@ def recorded_run(command: str, config: RunConfig, folder: RunFolder, guide=None,
         if command == "generate":
             brush, message = generate_from_config(config, folder, guide, progress, threads), ""
         else:
-            brush = fit_from_config(config, folder, progress, threads=threads)
+            brush = fit_from_config(config, folder, progress, target, threads)
             distance = brush.info["distance"]
             message = f"distance to the target: mean {distance['mean']:.4g}, max {distance['max']:.4g} radii"
         brush.preview(folder.preview)
