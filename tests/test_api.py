@@ -6,7 +6,7 @@ import pytest
 
 import vdm_mitsuba as vm
 from vdm_mitsuba.cli import main
-from vdm_mitsuba.config import RunConfig, run_options
+from vdm_mitsuba.config import RunConfig, read_toml, run_options
 from vdm_mitsuba.files import read_exr
 from vdm_mitsuba.fitting import displaced_pixels
 from vdm_mitsuba.initial import spike_vdm
@@ -95,6 +95,18 @@ def test_fit_from_a_vdm_array_writes_its_target_and_the_cli_reproduces_it(tmp_pa
     assert main(["fit", str(tmp_path / "a.target.exr"), "--config", str(tmp_path / "a.toml"),
                  "--out", str(tmp_path / "b.exr"), "--quiet"]) == 0
     assert np.array_equal(read_exr(tmp_path / "a.exr"), read_exr(tmp_path / "b.exr"))
+
+
+def test_a_run_of_a_toml_reads_it_once_for_its_fields_and_threads(guide, tmp_path, monkeypatch):
+    from vdm_mitsuba import api, config
+
+    vm.generate("a horn", guide=guide, iterations=2, out=tmp_path / "a.exr", **SMALL)
+    reads = []
+    for module in (api, config):
+        monkeypatch.setattr(module, "read_toml", lambda path, read=module.read_toml: reads.append(path) or read(path))
+    brush = vm.generate(guide=guide, config=tmp_path / "a.toml")
+    assert reads == [tmp_path / "a.toml"]
+    assert brush.info["threads"] == read_toml(tmp_path / "a.toml")["result"]["threads"]
 
 
 def test_a_fit_reads_its_target_file_once(tmp_path, monkeypatch):

@@ -19,7 +19,7 @@ import numpy as np
 from .backend import check_device
 from .brush import Brush
 from .checks import check_run, check_target
-from .config import RunConfig, check_device_precision, recorded_threads, resolve_config, run_options
+from .config import RunConfig, check_device_precision, read_toml, recorded_threads, resolve_config, run_options
 from .errors import InputError
 from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES
 from .jobs import Callback, RunFolder, run_job, run_threads, torch_threads
@@ -109,10 +109,19 @@ def generate(prompt: str | None = None, *, guide: Guide | None = None, config=No
                                  f"{keyword}={getattr(guide, field)!r}; load another guide to change it")
         options = {"guidance": guide.guidance, **options, "model": guide.model, "device": guide.device,
                    "precision": guide.precision}
-    run_config = resolve_config("generate", prompt, config, **options)
+    tables, source = _read_once(config)
+    run_config = resolve_config("generate", prompt, tables, source, **options)
     outputs = _folder(out, half, snapshot_every, checkpoint, resume)
     check_run("generate", run_config)
-    return generate_from_config(run_config, outputs, guide, callback, recorded_threads(config))
+    return generate_from_config(run_config, outputs, guide, callback, recorded_threads(tables, source))
+
+
+def _read_once(config) -> tuple:
+    """(``config``, what messages call it), a TOML path read into its tables once: they hold the
+    run's fields and the thread count it was made with."""
+    if isinstance(config, (str, Path)):
+        return read_toml(config), str(config)
+    return config, None
 
 
 def generate_from_config(config: RunConfig, outputs: RunFolder, guide: Guide | None = None,
@@ -153,17 +162,18 @@ def fit(target, *, config=None, out=None, half: bool = False, snapshot_every: in
     """
     arrays = target is not None and not isinstance(target, (str, Path))
     path = "" if arrays else None if target is None else str(target)  # None: the config's own [fit] target
-    run_config = resolve_config("fit", path, config, **options)
+    config, source = _read_once(config)
+    run_config = resolve_config("fit", path, config, source, **options)
     in_memory = check_target(target, run_config.fit) if arrays else None
     if in_memory is None and not run_config.fit.target:
         raise InputError("fit: expected a target (a path, a VDM array or a (vertices, faces) pair)")
     outputs = _folder(out, half, snapshot_every, checkpoint, resume)
     read = check_run("fit", run_config)  # a path's target, read once
     if in_memory is not None and out is not None:  # written beside the brush and read back, so OUT.toml reproduces it
-        run_config = resolve_config("fit", str(_write_target(Path(out), target)), config, **options)
+        run_config = resolve_config("fit", str(_write_target(Path(out), target)), config, source, **options)
         in_memory = read = None
     return fit_from_config(run_config, outputs, callback, read if in_memory is None else in_memory,
-                           recorded_threads(config))
+                           recorded_threads(config, source))
 
 
 def _write_target(out: Path, target) -> Path:

@@ -344,16 +344,17 @@ def read_toml(path) -> dict:
         raise InputError(f"{path}: expected a readable TOML run config ({err})") from None
 
 
-def recorded_threads(config) -> int | None:
+def recorded_threads(config, source: str | None = None) -> int | None:
     """The torch thread count a finished run recorded in its TOML's [result] (a path or a dict of
-    its tables; None for a RunConfig or a TOML without one), so a run of that TOML uses it again."""
+    its tables, named ``source`` in a message; None for a RunConfig or a TOML without one), so a
+    run of that TOML uses it again."""
     if config is None or isinstance(config, RunConfig):
         return None
     data = config if isinstance(config, dict) else read_toml(config)
+    source = source or (str(config) if isinstance(config, (str, Path)) else "config")
     threads = data.get("result", {}).get("threads") if isinstance(data.get("result"), dict) else None
     if threads is not None and not (isinstance(threads, int) and not isinstance(threads, bool) and threads >= 1):
-        raise InputError(f"{config if isinstance(config, (str, Path)) else 'config'}: [result] threads = "
-                         f"{threads!r}: expected a positive thread count")
+        raise InputError(f"{source}: [result] threads = {threads!r}: expected a positive thread count")
     return threads
 
 
@@ -422,21 +423,24 @@ def run_options(command: str) -> list[RunOption]:
     return options
 
 
-def resolve_config(command: str, positional: str, config=None, **given) -> RunConfig:
+def resolve_config(command: str, positional: str, config=None, source: str | None = None, **given) -> RunConfig:
     """The RunConfig of a ``fit`` (positional = target) or ``generate`` (positional = prompt) run.
 
     Lowest first: the dataclass defaults, the command's defaults, ``config`` (a TOML path, a dict
     or a RunConfig, the same fields as the OUT.toml a run writes), then ``given`` run options by
-    keyword (see ``run_options``); an unknown keyword is a TypeError naming it.
+    keyword (see ``run_options``); an unknown keyword is a TypeError naming it. ``source``: what
+    a message calls ``config`` (default: its path, or "config").
     """
     options = {option.keyword: option for option in run_options(command)}
     unknown = sorted(set(given) - set(options))
     if unknown:
         raise TypeError(f"{command}() got unexpected keyword argument(s) {', '.join(map(repr, unknown))}")
     data = {section: dict(values) for section, values in COMMAND_DEFAULTS[command].items()}
-    source, from_config = "options", set()
-    if config is not None:
-        source = str(config) if isinstance(config, (str, Path)) else "config"
+    from_config = set()
+    if config is None:
+        source = "options"
+    else:
+        source = source or (str(config) if isinstance(config, (str, Path)) else "config")
         loaded = config.to_dict() if isinstance(config, RunConfig) else config if isinstance(config, dict) \
             else read_toml(config)
         for section, values in loaded.items():
