@@ -90,3 +90,20 @@ def test_the_surface_distance_of_empty_regions_is_zero_not_an_error():
     plane = (rest_positions(8), grid_faces(8))
     none = np.zeros(64, bool)
     assert symmetric_surface_distance(plane, plane, none, none) == {"mean": 0.0, "max": 0.0, "count": 0}
+
+
+@pytest.mark.parametrize("name, text, why", [
+    ("junk.ply", "this is not a ply file\n", "expected a readable PLY mesh (Could not open PLY file)"),
+    ("cut.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\ngarbage\n",
+     "expected a readable PLY mesh (the reader failed)"),
+    ("short.obj", "v 0 0 0\nf 1 2 3\n", "a face uses vertex 3, but the file has 1 vertices"),
+])
+def test_a_bad_mesh_file_is_one_line_and_vtk_prints_nothing(tmp_path, capfd, caplog, name, text, why):
+    """VTK's own reports (a log line, a dump of the failed request) stay out of the terminal."""
+    from vdm_mitsuba.errors import InputError
+
+    (tmp_path / name).write_text(text)
+    with pytest.raises(InputError) as raised:
+        read_mesh(tmp_path / name)
+    assert str(raised.value) == f"{tmp_path / name}: {why}"
+    assert capfd.readouterr() == ("", "") and caplog.records == []  # pyvista logs VTK's errors

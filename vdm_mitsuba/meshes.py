@@ -1,5 +1,4 @@
 """Triangle meshes on disk (PLY, OBJ) through pyvista, and point-to-surface distances."""
-import warnings
 from pathlib import Path
 from typing import NamedTuple
 
@@ -46,14 +45,19 @@ def read_mesh_file(path) -> MeshFile:
         raise InputError(f"{path}: expected a mesh file ending in {' or '.join(MESH_SUFFIXES)}")
     if not path.is_file():
         raise InputError(f"{path}: no such file")
-    with warnings.catch_warnings(record=True) as caught:  # VTK reports bad files as long warnings
-        warnings.simplefilter("always")
+    # pv.read, with VTK's reports on a bad file (a log line, a multi-line dump of the request)
+    # kept to be said in one line
+    with pv.vtk_verbosity("off"), pv.VtkErrorCatcher(send_to_logging=False) as caught:
+        reader = pv.get_reader(str(path))
+        failure = pv.Observer(log=False)
+        failure.observe(reader.reader)
         try:
-            mesh = pv.read(str(path))
+            mesh = reader.read()
         except Exception as err:  # VTK's readers raise assorted errors on malformed files
             raise InputError(f"{path}: expected a readable {path.suffix[1:].upper()} mesh ({err})") from None
-    if caught and mesh.n_points == 0:
-        raise InputError(f"{path}: expected a readable {path.suffix[1:].upper()} mesh (the reader failed)")
+    if (failure.has_event_occurred() or caught.events) and mesh.n_points == 0:
+        why = caught.events[0].alert if caught.events else "the reader failed"
+        raise InputError(f"{path}: expected a readable {path.suffix[1:].upper()} mesh ({why})")
     if not isinstance(mesh, pv.PolyData):
         mesh = mesh.extract_surface()
     edges = polygon_edges(mesh)
@@ -64,12 +68,16 @@ def read_mesh_file(path) -> MeshFile:
     vertices = np.asarray(mesh.points, np.float32)
     if not np.isfinite(vertices).all():
         raise InputError(f"{path}: expected finite vertex positions, found NaN or Inf")
+    faces = mesh.faces.reshape(-1, 4)[:, 1:]
+    if faces.max() >= len(vertices):  # VTK's OBJ reader keeps a face's corners past the vertex list
+        raise InputError(f"{path}: a face uses vertex {faces.max() + 1}, but the file has {len(vertices)} "
+                         f"vertices")
     uvs = mesh.active_texture_coordinates
     if uvs is not None:
         uvs = np.asarray(uvs, np.float32)
         if not np.isfinite(uvs).all():
             raise InputError(f"{path}: expected finite texture coordinates, found NaN or Inf")
-    return MeshFile(vertices, mesh.faces.reshape(-1, 4)[:, 1:].astype(np.uint32), uvs, edges)
+    return MeshFile(vertices, faces.astype(np.uint32), uvs, edges)
 
 
 def polygon_edges(mesh) -> np.ndarray:
