@@ -3,7 +3,8 @@
 The zip holds ``blender_manifest.toml``, the add-on's modules (``vdm_mitsuba/blender_extension/``),
 ``blender_assets.py`` (the brush settings that ``blender-brush`` and ``blender-library`` use, so
 Blender's brushes have one definition) and ``built.json``, which records the absolute path of the
-``vdm-mitsuba`` executable that built it: the default of the add-on's preference. The add-on
+``vdm-mitsuba`` executable that built it (the default of the add-on's preference) and the
+generate options its panel offers, as the run options' table has them (``panel_options``). The add-on
 imports only bpy, numpy and the standard library and runs that executable for every piece of work,
 so Blender's Python needs none of this package's dependencies.
 """
@@ -14,6 +15,7 @@ import zipfile
 from pathlib import Path
 
 from . import __version__, blender_assets
+from .config import run_options
 from .errors import InputError
 from .files import atomic_path, check_output_path
 
@@ -36,6 +38,21 @@ files = "Export sculpts, read and write brush files and run folders"
 '''
 
 
+# generate's options on the add-on's panel, in its order
+PANEL_OPTIONS = ("model", "iterations", "resolution", "render_res", "views", "guidance", "cfg_scale", "seed", "device",
+                 "negative_prompt")
+
+
+def panel_options() -> list[dict]:
+    """The PANEL_OPTIONS as the add-on makes its properties of them: keyword, flag, label, help,
+    type (int, float, str), generate's default, limits (min, max; None for none) and choices,
+    from the one table of run options (vdm_mitsuba.config.run_options)."""
+    options = {option.keyword: option for option in run_options("generate")}
+    return [{"keyword": o.keyword, "flag": o.flag, "label": o.label, "help": o.help, "type": o.type.__name__,
+             "default": o.default, "min": o.limits[0], "max": o.limits[1], "choices": list(o.choices or ())}
+            for o in (options[keyword] for keyword in PANEL_OPTIONS)]
+
+
 def default_executable() -> Path:
     """The ``vdm-mitsuba`` beside this Python (a venv's bin folder), else the one on PATH."""
     beside = Path(sys.executable).absolute().with_name("vdm-mitsuba")
@@ -56,7 +73,8 @@ def build_extension(out, executable=None) -> Path:
         raise InputError(f"--executable {executable}: no such file")
     with atomic_path(out) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("blender_manifest.toml", MANIFEST)
-        archive.writestr("built.json", json.dumps({"executable": str(executable), "version": __version__}))
+        archive.writestr("built.json", json.dumps({"executable": str(executable), "version": __version__,
+                                                   "options": panel_options()}, indent=1))
         archive.write(blender_assets.__file__, "blender_assets.py")
         for module in sorted(SOURCE.glob("*.py")):
             archive.write(module, module.name)

@@ -143,6 +143,11 @@ def main(spec_path):
     report["executable"] = preferences.executable
     report["panel"] = hasattr(bpy.types, "VDM_MITSUBA_PT_panel")
     ops = bpy.ops.vdm_mitsuba
+    rna = ops.brush_from_text.get_rna_type().properties  # Brush from Text's fields as Blender made them
+    report["text_fields"] = {p.identifier: {"name": p.name, "default": p.default,
+                                            **({"min": p.hard_min, "max": p.hard_max} if p.type in ("INT", "FLOAT")
+                                               else {})}
+                             for p in rna if p.identifier != "rna_type"}
 
     # 1. bad input: one line each, no brush, no run folder left
     bad = report["bad"] = {}

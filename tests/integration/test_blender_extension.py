@@ -16,8 +16,9 @@ from test_blender import blender_python
 
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.export import export_brush
-from vdm_mitsuba.extension import default_executable
+from vdm_mitsuba.extension import default_executable, panel_options
 from vdm_mitsuba.files import read_exr, write_exr
+from vdm_mitsuba.guidance.defaults import DEFAULT_MODEL, NEGATIVE_PROMPT
 from vdm_mitsuba.initial import load_mask, spike_vdm
 from vdm_mitsuba.stamp import Dab, builtin_mesh, stamp
 
@@ -61,7 +62,8 @@ def test_zip_holds_the_add_on_and_the_brush_settings(tmp_path):
     with zipfile.ZipFile(tmp_path / "x.zip") as archive:
         manifest = archive.read("blender_manifest.toml").decode()
         assert archive.read("blender_assets.py") == (ROOT / "vdm_mitsuba" / "blender_assets.py").read_bytes()
-        assert json.loads(archive.read("built.json"))["executable"] == str(default_executable())
+        built = json.loads(archive.read("built.json"))
+        assert built["executable"] == str(default_executable()) and built["options"] == panel_options()
         assert "__init__.py" in archive.namelist()
     assert 'type = "add-on"' in manifest and 'blender_version_min = "4.3.0"' in manifest
     assert 'license = ["SPDX:GPL-3.0-or-later"]' in manifest
@@ -84,6 +86,19 @@ BAD = {
     "prompt syntax": "vdm-mitsuba generate: error: prompt 'A (horn': unbalanced parentheses, a '(' without its ')'; "
                      "weighting syntax is word+, word++, word-, (some words)1.3",
 }
+
+
+def test_brush_from_texts_fields_are_generates_run_options(extension):
+    """Each field's label, default and limits are the run option's (vdm_mitsuba.config), as the
+    studio's: the default model is the mirror, not the withdrawn id."""
+    fields = extension["report"]["text_fields"]
+    for option in panel_options():
+        field = fields[option["keyword"]]
+        assert (field["name"], field["default"]) == (option["label"], option["default"]), option["keyword"]
+        for bound in ("min", "max"):
+            if option[bound] is not None:
+                assert field[bound] == option[bound], (option["keyword"], bound)
+    assert fields["model"]["default"] == DEFAULT_MODEL and fields["negative_prompt"]["default"] == NEGATIVE_PROMPT
 
 
 @pytest.mark.parametrize("case", BAD)

@@ -1,5 +1,7 @@
 """The add-on's settings: its preferences, the generate options (one definition for the Brush
-from Text operator and the panel's fields), and the flags they become on the command line."""
+from Text operator and the panel's fields, made from the run options that built.json carries:
+the labels, defaults, limits and choices of ``vdm-mitsuba generate``), and the flags they
+become on the command line."""
 import json
 from pathlib import Path
 
@@ -11,32 +13,35 @@ AXES = [("blender", "Blender", "R = brush X, G = Y, B = normal (Blender's VDM Br
         ("3dcoat", "3D-Coat", "3D-Coat's 32-bit EXRs (Blender's axes)")]
 MASK_RATIOS = [("0.5", "Surface details (0.5)", "the mask holds for half the iterations (the paper's surface details)"),
                ("1", "Geometric structures (1)", "the mask holds throughout (the paper's geometric structures)")]
-GENERATE_FLAGS = {"model": "--model", "iterations": "--iterations", "resolution": "--resolution",
-                  "render_res": "--render-res", "views": "--views", "guidance": "--guidance",
-                  "cfg_scale": "--cfg-scale",
-                  "seed": "--seed", "device": "--device", "negative_prompt": "--negative-prompt",
-                  "snapshot_every": "--snapshot-every"}  # the options below that are generate's flags
+BUILT_JSON = Path(__file__).with_name("built.json")  # written by vdm-mitsuba blender-extension
+BUILT = json.loads(BUILT_JSON.read_text()) if BUILT_JSON.is_file() else None
+# generate's flags of the options below: the run options', and the run folder's --snapshot-every
+GENERATE_FLAGS = {**{option["keyword"]: option["flag"] for option in (BUILT or {}).get("options", ())},
+                  "snapshot_every": "--snapshot-every"}
+
+
+def run_option_property(option: dict, update=None):
+    """A Blender property of a run option as built.json describes it (vdm_mitsuba.extension.panel_options)."""
+    common = {"name": option["label"], "description": f"{option['help']} ({option['flag']})",
+              "default": option["default"]}
+    if option["choices"]:
+        return EnumProperty(items=[(c, c, "") for c in option["choices"]], update=update, **common)
+    limits = {key: option[key] for key in ("min", "max") if option[key] is not None}
+    kind = {"int": IntProperty, "float": FloatProperty}.get(option["type"], StringProperty)
+    return kind(**common, **(limits if kind is not StringProperty else {}))
 
 
 def text_options(update=None) -> dict:
     """Brush from Text's properties; ``update`` is called when the prompt or guidance changes."""
+    if BUILT is None:
+        raise RuntimeError(f"{BUILT_JSON} is missing: install the zip that vdm-mitsuba blender-extension builds")
     return {
         "prompt": StringProperty(name="Prompt", description="what to sculpt; Compel weights: word+, word++, word-, "
                                  "(some words)1.3", default="", update=update),
-        "model": StringProperty(name="Model", description="Stable Diffusion hub id or local diffusers folder",
-                                default="stabilityai/stable-diffusion-2-1-base"),
-        "iterations": IntProperty(name="Iterations", default=10000, min=1),
-        "resolution": IntProperty(name="Resolution", description="VDM pixels per side", default=512, min=16, max=2048),
-        "render_res": IntProperty(name="Render", description="normal map pixels per side", default=512, min=16),
-        "views": IntProperty(name="Views", description="cameras per iteration", default=4, min=1),
-        "guidance": EnumProperty(name="Guidance", items=[(g, g, "") for g in ("se-sds", "sds", "csd")],
-                                 default="se-sds", update=update),
-        "cfg_scale": FloatProperty(name="CFG Scale", default=100.0, min=0.0),
-        "seed": IntProperty(name="Seed", default=201, min=0),
-        "device": EnumProperty(name="Device", items=[("cpu", "CPU", ""), ("cuda", "CUDA", "")], default="cpu"),
-        "negative_prompt": StringProperty(name="Negative", default=""),
-        "snapshot_every": IntProperty(name="Snapshot Every", description="iterations between snapshots and "
-                                      "checkpoints (0 for none)", default=500, min=0),
+        **{option["keyword"]: run_option_property(option, update if option["keyword"] == "guidance" else None)
+           for option in BUILT["options"]},
+        "snapshot_every": IntProperty(name="Snapshot every (iterations)", description="iterations between snapshots "
+                                      "and checkpoints (0 for none) (--snapshot-every)", default=500, min=0),
         "init_from_sculpt": BoolProperty(name="Start from Sculpt", description="the active sculpt, fitted, is the "
                                          "initial shape (generate --init)", default=False),
         "mask_group": StringProperty(name="Mask Group", description="vertex group of the active sculpt whose "
@@ -61,9 +66,8 @@ def copy_options(source, target) -> None:
 
 
 def built_executable() -> str:
-    """The vdm-mitsuba that built this extension (built.json, written by vdm-mitsuba blender-extension)."""
-    built = Path(__file__).with_name("built.json")
-    return json.loads(built.read_text())["executable"] if built.is_file() else "vdm-mitsuba"
+    """The vdm-mitsuba that built this extension (built.json), else the one on PATH."""
+    return BUILT["executable"] if BUILT is not None else "vdm-mitsuba"
 
 
 def _prompt_changed(self, context):
