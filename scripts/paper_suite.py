@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from vdm_mitsuba.batch import entry_configs, run_batch
+from vdm_mitsuba.cli.args import flag_message
 from vdm_mitsuba.config import run_options
 from vdm_mitsuba.errors import InputError, exit_status
 from vdm_mitsuba.progress import quiet_libraries
@@ -164,7 +165,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     return exit_status("paper_suite.py", lambda: run(args),
                        "rerun the same command to continue (finished brushes are kept)",
-                       "finished brushes and their rows are kept")
+                       "finished brushes and their rows are kept", flag_message)  # its flags are generate's
 
 
 if __name__ == "__main__":

@@ -3,7 +3,10 @@ import os
 import subprocess
 import sys
 
-from vdm_mitsuba.backend import find_libllvm, llvm_version
+import pytest
+
+from vdm_mitsuba.backend import check_device, find_libllvm, llvm_version
+from vdm_mitsuba.errors import InputError
 
 
 def test_llvm_version_from_file_names():
@@ -30,3 +33,9 @@ def test_too_old_llvm_is_refused_before_drjit_loads(tmp_path):
     assert result.returncode == 2, result.stderr
     assert "DRJIT_LIBLLVM_PATH" in result.stderr and "libLLVM 16 or newer" in result.stderr
     assert not (tmp_path / "out.exr").exists()
+
+
+def test_an_unknown_device_is_named_as_the_api_takes_it():
+    with pytest.raises(InputError) as raised:
+        check_device("tpu")
+    assert (str(raised.value), raised.value.keyword) == ("device = 'tpu': expected one of cpu, cuda", "device")

@@ -44,8 +44,9 @@ def test_gpu_check_runs_on_the_cpu_path_and_prints_its_figures(one_thread):
 
 @no_gpu
 def test_cuda_is_refused_in_one_line(tmp_path, capsys):
-    with pytest.raises(InputError, match="no CUDA device"):
+    with pytest.raises(InputError) as raised:
         check_device("cuda")
+    assert str(raised.value) == "device cuda: no CUDA device is available here; use device='cpu'"
     write_exr(tmp_path / "b.exr", spike_vdm(16))
     assert main(["eval", str(tmp_path / "b.exr"), "--prompt", "a bump", "--device", "cuda",
                  "--out", str(tmp_path / "r")]) == 2
@@ -54,5 +55,6 @@ def test_cuda_is_refused_in_one_line(tmp_path, capsys):
     assert suite.main(["--prompts", str(tmp_path / "p.txt"), "--device", "cuda", "--out", str(tmp_path / "s")]) == 2
     assert load_script("gpu_check").main([]) == 2
     errors = capsys.readouterr().err.strip().splitlines()
-    assert len(errors) == 3 and all("--device cuda: no CUDA device" in e for e in errors), errors
+    line = ": error: --device cuda: no CUDA device is available here; use --device cpu"  # the commands name flags
+    assert len(errors) == 3 and all(e.endswith(line) for e in errors), errors
     assert sorted(p.name for p in tmp_path.iterdir()) == ["b.exr", "p.txt"]

@@ -57,13 +57,13 @@ def check_device(device: str) -> None:
     backend (the renderer), which loads the driver by itself and can fail where torch works.
     """
     if device not in VARIANTS:
-        raise InputError(f"--device {device!r}: expected one of {', '.join(VARIANTS)}")
+        raise InputError(f"device = {device!r}: expected one of {', '.join(VARIANTS)}", "device")
     if device == "cpu":
         return
     import torch
 
     if not torch.cuda.is_available():
-        raise InputError("--device cuda: no CUDA device is available here; use --device cpu")
+        raise InputError("device cuda: no CUDA device is available here; use device='cpu'", "device")
     try:  # drjit loads below; a later llvm use in this process (a CPU comparison) must find a safe libLLVM
         configure_llvm()
     except InputError:
@@ -71,8 +71,8 @@ def check_device(device: str) -> None:
     import drjit as dr
 
     if not dr.has_backend(dr.JitBackend.CUDA):
-        raise InputError("--device cuda: torch sees a GPU but Dr.Jit's CUDA backend did not start "
-                         "(its driver check failed: libcuda.so missing or too old); use --device cpu")
+        raise InputError("device cuda: torch sees a GPU but Dr.Jit's CUDA backend did not start "
+                         "(its driver check failed: libcuda.so missing or too old); use device='cpu'", "device")
 
 
 def mitsuba(device: str = "cpu"):
@@ -87,5 +87,6 @@ def mitsuba(device: str = "cpu"):
         try:
             mi.set_variant(variant)
         except (ImportError, AttributeError, RuntimeError) as err:
-            raise InputError(f"--device {device}: Mitsuba variant {variant} is unavailable here ({err})") from None
+            raise InputError(f"device {device}: Mitsuba variant {variant} is unavailable here ({err})",
+                             "device") from None
     return mi
