@@ -51,6 +51,10 @@ def test_initial_shape_is_the_runs_init_and_paints_over_it(tmp_path):
     painted = vm.initial_shape("zero", 16, height=height, direction=90.0, amount=0.4)
     assert painted[8, 8, 2] == pytest.approx(0.5) and painted[8, 8, 1] == pytest.approx(0.2)
     assert np.abs(painted[0]).max() == 0  # the border stays at rest
+    with pytest.raises(vm.InputError) as raised:
+        vm.initial_shape("spike", 16, axes="zbrush")
+    assert (str(raised.value), raised.value.keyword) == ("axes = 'zbrush': expected one of blender, text2vdm, 3dcoat",
+                                                         "axes")
 
 
 def test_region_mask_of_an_image_and_its_refusals():

@@ -7,7 +7,9 @@ import pytest
 from shapes import leaning_bump
 
 from vdm_mitsuba import axes
+from vdm_mitsuba.brush import Brush
 from vdm_mitsuba.cli import main
+from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.export import RESOLUTIONS, circle_fade, export_brush, prepare
 from vdm_mitsuba.files import read_exr, write_exr
 from vdm_mitsuba.grid import grid_faces, rest_positions, vdm_to_vertices
@@ -146,7 +148,7 @@ def test_non_zero_border_is_refused_without_the_fade(tmp_path, capsys):
     vdm[0, 5, 2] = 0.02
     write_exr(tmp_path / "in.exr", vdm)
     code = main(["export", str(tmp_path / "in.exr"), "--out", str(tmp_path / "out.exr"), "--no-fade"])
-    assert_refused(capsys, code, tmp_path, "in.exr", "0.02", "exactly zero", "--no-fade")
+    assert_refused(capsys, code, tmp_path, "in.exr", "0.02", "exactly zero; drop --no-fade to fade the brush")
     assert main(["export", str(tmp_path / "in.exr"), "--out", str(tmp_path / "out.exr")]) == 0
     assert read_exr(tmp_path / "out.exr")[0].max() == 0
 
@@ -154,7 +156,7 @@ def test_non_zero_border_is_refused_without_the_fade(tmp_path, capsys):
 def test_off_size_input_needs_a_resolution(tmp_path, capsys):
     write_exr(tmp_path / "in.exr", leaning_bump(100))
     code = main(["export", str(tmp_path / "in.exr"), "--out", str(tmp_path / "out.exr")])
-    assert_refused(capsys, code, tmp_path, "in.exr", "100x100", "--resolution")
+    assert_refused(capsys, code, tmp_path, "in.exr", "100x100", "; pass --resolution N to resample it")
     assert main(["export", str(tmp_path / "in.exr"), "--out", str(tmp_path / "out.exr"), "--resolution", "128"]) == 0
     assert read_exr(tmp_path / "out.exr").shape == (128, 128, 3) and 128 in RESOLUTIONS
 
@@ -166,3 +168,28 @@ def test_text2vdm_round_trip_through_the_cli(tmp_path):
     np.testing.assert_array_equal(read_exr(tmp_path / "b.exr"), leaning_bump(128))
     assert np.abs(read_exr(tmp_path / "t.exr")[..., 1]).max() == pytest.approx(0.5, rel=1e-3)  # the normal is in G
 
+
+
+def test_the_api_names_its_keywords(tmp_path):
+    """Brush.export's refusals name its keywords as a Python call gives them; the CLI names its flags."""
+    def refusal(vdm, **keywords):
+        with pytest.raises(InputError) as raised:
+            Brush(vdm).export(tmp_path / "out.exr", **keywords)
+        return str(raised.value), raised.value.keyword
+
+    bump = leaning_bump(128)
+    assert refusal(bump, fade_width=2) == ("fade_width = 2: expected a width in brush radii in (0, 1]", "fade_width")
+    assert refusal(bump, resolution=100) == (
+        "resolution = 100: expected a power of two from 128 to 2048 (128, 256, 512, 1024, 2048, the sizes Blender's "
+        "VDM Brush Baker writes)", "resolution")
+    assert refusal(bump, axes="zbrush") == ("axes = 'zbrush': expected one of blender, text2vdm, 3dcoat", "axes")
+    assert refusal(bump, axes="3dcoat", half=True) == (
+        "half: 3D-Coat reads only 32-bit EXRs as vector displacement; drop half=True for axes='3dcoat'", "half")
+    assert refusal(leaning_bump(100))[0] == (
+        "brush: 100x100 pixels is not a power of two from 128 to 2048 (the sizes Blender's VDM Brush Baker writes); "
+        "pass resolution=N to resample it")
+    bump[0, 5, 2] = 0.02
+    assert refusal(bump, fade_width=0)[0] == (
+        "brush: border pixels reach 0.02 brush radii, but Blender repeats the border (texture extension EXTEND) so it "
+        "must be exactly zero; drop fade_width=0 to fade the brush to zero at its inscribed circle")
+    assert list(tmp_path.iterdir()) == []

@@ -122,8 +122,10 @@ def test_authors_shape_map_starts_where_their_code_starts(tmp_path):
     assert vdm[15, 15, 2] == pytest.approx(0.8 * 230 / 255) and vdm[15, 15, 0] == pytest.approx(-0.8 * 200 / 255)
     plain = load_initial_vdm(tmp_path / "horn.png", 32)  # Blender's channels at full strength
     assert plain[15, 15, 2] == pytest.approx(200 / 255) and plain[15, 15, 1] == pytest.approx(230 / 255)
-    with pytest.raises(InputError, match="--init-axes"):
+    with pytest.raises(InputError) as raised:
         load_initial_vdm(tmp_path / "horn.png", 32, axes="zbrush")
+    assert (str(raised.value), raised.value.keyword) == (
+        "init_axes = 'zbrush': expected one of blender, text2vdm, 3dcoat", "init_axes")  # a run's keyword
 
 
 def test_grey_png_is_not_a_shape_map(tmp_path):

@@ -14,7 +14,7 @@ to and from Blender's convention keeps its shape and handedness; M^-1 = M^T.
   Y = 1 - (2i + 1)/H = z, so the brush frame is X = -x, Y = z, normal = y:
   (R, G, B)_blender = (-R, B, G)_text2vdm.
 - ``3dcoat``: Blender's axes. 3D-Coat treats only 32-bit EXRs as VDMs (its manual), so
-  ``export`` refuses ``--half`` for it; 3D-Coat has its own "flip X/Y components" switches,
+  ``export`` refuses ``half=True`` for it; 3D-Coat has its own "flip X/Y components" switches,
   and ``flip_x`` / ``flip_y`` here do the same on export (negate the written R / G).
 """
 import numpy as np
@@ -29,9 +29,10 @@ MATRICES = {
 PRESETS = tuple(MATRICES)
 
 
-def check_preset(preset: str, name: str = "--axes") -> str:
+def check_preset(preset: str, name: str = "axes") -> str:
+    """``preset``, one of PRESETS; else an InputError naming keyword ``name``."""
     if preset not in MATRICES:
-        raise InputError(f"{name} {preset!r}: expected one of {', '.join(PRESETS)}")
+        raise InputError(f"{name} = {preset!r}: expected one of {', '.join(PRESETS)}", name)
     return preset
 
 

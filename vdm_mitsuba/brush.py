@@ -57,7 +57,7 @@ class Brush:
         """Reads a brush EXR (half or float32) whose channels follow preset ``axes`` (``blender``,
         ``text2vdm`` for the authors' released EXRs, ``3dcoat``), and the TOML beside it, if any."""
         path = Path(path)
-        axis_presets.check_preset(axes, "axes")
+        axis_presets.check_preset(axes)
         vdm = axis_presets.to_blender(read_exr(path), axes)
         config_path = path.with_suffix(".toml")
         config = RunConfig.load(config_path) if config_path.is_file() else None

@@ -19,10 +19,11 @@ from .vdm import border_pixels, pixel_positions, resample
 RESOLUTIONS = (128, 256, 512, 1024, 2048)
 
 
-def check_export_resolution(resolution: int, name: str = "--resolution") -> int:
+def check_export_resolution(resolution: int) -> int:
     if resolution not in RESOLUTIONS:
-        raise InputError(f"{name} {resolution}: expected a power of two from 128 to 2048 "
-                         f"({', '.join(map(str, RESOLUTIONS))}, the sizes Blender's VDM Brush Baker writes)")
+        raise InputError(f"resolution = {resolution!r}: expected a power of two from 128 to 2048 "
+                         f"({', '.join(map(str, RESOLUTIONS))}, the sizes Blender's VDM Brush Baker writes)",
+                         "resolution")
     return int(resolution)
 
 
@@ -47,7 +48,7 @@ def border_max(vdm: np.ndarray) -> float:
 
 def check_fade_width(fade_width: float) -> float:
     if fade_width and not 0 < fade_width <= 1:
-        raise InputError(f"--fade-width {fade_width}: expected a width in brush radii in (0, 1]")
+        raise InputError(f"fade_width = {fade_width!r}: expected a width in brush radii in (0, 1]", "fade_width")
     return float(fade_width or 0)
 
 
@@ -63,14 +64,14 @@ def prepare(vdm: np.ndarray, resolution: int | None = None, source: str = "blend
     vdm = axes.to_blender(vdm, source)
     if resolution is None and vdm.shape[0] not in RESOLUTIONS:
         raise InputError(f"{name}: {vdm.shape[0]}x{vdm.shape[0]} pixels is not a power of two from 128 to 2048 "
-                         f"(the sizes Blender's VDM Brush Baker writes); pass --resolution to resample it")
+                         f"(the sizes Blender's VDM Brush Baker writes); pass resolution=N to resample it")
     vdm = resample(vdm, check_export_resolution(resolution or vdm.shape[0]))
     if check_fade_width(fade_width):
         return vdm * circle_fade(vdm.shape[0], fade_width)[..., None]
     border = border_max(vdm)
     if need_zero_border and border > 0:
         raise InputError(f"{name}: border pixels reach {border:.3g} brush radii, but Blender repeats the border "
-                         f"(texture extension EXTEND) so it must be exactly zero; drop --no-fade to fade the "
+                         f"(texture extension EXTEND) so it must be exactly zero; drop fade_width=0 to fade the "
                          f"brush to zero at its inscribed circle")
     return vdm
 
@@ -79,7 +80,7 @@ def export_brush(source_path, out, resolution: int | None = None, half: bool = F
                  target: str = "blender", flip_x: bool = False, flip_y: bool = False, fade_width: float = 0.1,
                  ply=None, obj=None) -> dict:
     """Reads ``source_path`` (channels of preset ``source``) and exports it with ``export_vdm``."""
-    axes.check_preset(source, "--in-axes")
+    axes.check_preset(source, "in_axes")
     outputs = [check_output_path(p).resolve() for p in (out, ply, obj) if p is not None]  # before reading
     if Path(source_path).resolve() in outputs:
         raise InputError(f"{out}: the input and the outputs must be different files")
@@ -96,12 +97,13 @@ def export_vdm(vdm: np.ndarray, out, resolution: int | None = None, half: bool =
     The meshes are the grid of the written brush in Blender's convention whatever ``target`` is:
     one vertex per pixel, brush radii, +Z the normal (what ZBrush makes a brush from).
     """
-    axes.check_preset(target, "--axes")
+    axes.check_preset(target)
     check_fade_width(fade_width)
     if resolution is not None:
         check_export_resolution(resolution)
     if target == "3dcoat" and half:
-        raise InputError("--half: 3D-Coat reads only 32-bit EXRs as vector displacement; drop --half for --axes 3dcoat")
+        raise InputError("half: 3D-Coat reads only 32-bit EXRs as vector displacement; drop half=True for "
+                         "axes='3dcoat'", "half")
     outputs = [check_output_path(p) for p in (out, ply, obj) if p is not None]
     if Path(out).suffix.lower() != ".exr":
         raise InputError(f"{out}: expected an output file name ending in .exr")

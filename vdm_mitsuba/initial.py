@@ -48,7 +48,7 @@ def load_initial_vdm(path, resolution: int, axes: str = "blender") -> np.ndarray
     from .axes import check_preset, to_blender
 
     path = Path(path)
-    check_preset(axes, "--init-axes")
+    check_preset(axes, "init_axes")
     if path.suffix.lower() == ".exr":
         vdm = read_exr(path)
     elif path.suffix.lower() == ".png":
@@ -82,8 +82,10 @@ def initial_shape(init="zero", resolution: int = 512, axes: str = "blender", hei
                 or None; with it or a lean, the sum is leaned by (``direction`` degrees
                 counter-clockwise from +X, ``amount`` x height) and its border zeroed.
     """
+    from .axes import check_preset
     from .shape import painted_vdm
 
+    check_preset(axes)  # named as this function takes it (a run's is init_axes)
     base = check_vdm(init, "init") if isinstance(init, np.ndarray) else initial_vdm(init, resolution, axes)
     if height is None and amount == 0 and base.shape[0] == resolution:
         return base

@@ -91,7 +91,7 @@ def add_brush_commands(commands):
 
 
 def _read_brush(args) -> Brush:
-    axes.check_preset(args.in_axes, "--in-axes")
+    axes.check_preset(args.in_axes, "in_axes")
     return Brush.load(args.brush, args.in_axes)
 
 
