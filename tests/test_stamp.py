@@ -85,8 +85,10 @@ def test_angle_turns_the_brush_counter_clockwise():
 
 
 def test_view_parallel_to_the_normal_is_refused():
-    with pytest.raises(InputError, match="--view"):
+    with pytest.raises(InputError) as raised:
         brush_frame(np.array([1.0, 0.0, 0.0]), *VIEWS["top"])
+    assert str(raised.value) == ("the view's screen direction is parallel to the surface normal at the dab; "
+                                 "pick another view (view='right' or view='front')")
 
 
 def test_vertex_normals_of_a_sphere_are_radial():
@@ -110,10 +112,14 @@ def test_sphere_dab_pushes_out_along_the_normal():
 
 def test_bad_dabs_are_refused():
     vertices, faces = small_plane()
-    with pytest.raises(InputError, match="--radius 0"):
+    with pytest.raises(InputError) as raised:
         stamp(vertices, faces, leaning_bump(), [Dab((0, 0, 0), 0.0)])
-    with pytest.raises(InputError, match="--at 5 5 0: no vertex within the radius"):
+    assert (str(raised.value), raised.value.keyword) == (
+        "radius = 0: expected a positive radius in mesh units", "radius")
+    with pytest.raises(InputError) as raised:
         stamp(vertices, faces, leaning_bump(), [Dab((5, 5, 0), 1.0)])
+    assert (str(raised.value), raised.value.keyword) == (
+        "at 5 5 0: no vertex within the radius 1; expected a point on the mesh", "at")
     with pytest.raises(InputError, match="expected a mesh with faces"):
         stamp(vertices, faces[:0], leaning_bump(), [Dab((0, 0, 0), 1.0)])
 
