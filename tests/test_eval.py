@@ -7,7 +7,8 @@ import pytest
 
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.clip import tiny_clip
-from vdm_mitsuba.evaluate import clip_text, evaluate_vdm
+from vdm_mitsuba.errors import InputError
+from vdm_mitsuba.evaluate import clip_text, evaluate, evaluate_vdm
 from vdm_mitsuba.initial import spike_vdm
 
 REPO = Path(__file__).resolve().parents[1]
@@ -92,10 +93,21 @@ def test_without_prompts_no_clip_is_loaded(tmp_path, fitted, capsys):
     assert rows(tmp_path / "r.json")[0]["clip_note"] == "no prompt"
 
 
+def test_a_missing_clip_is_named_by_its_keyword(tmp_path, fitted):
+    with pytest.raises(InputError) as raised:
+        evaluate([fitted], "a bump", clip="nobody/no-such-clip", out=tmp_path / "r")
+    assert (str(raised.value), raised.value.keyword) == (
+        "clip nobody/no-such-clip: not a local folder and not in the local Hugging Face cache (HF_HUB_OFFLINE is "
+        "set); download it on a machine with network (hf download nobody/no-such-clip --local-dir DIR), copy DIR "
+        "here and pass clip='DIR'; or leave the CLIP score out with clip=None", "clip")
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("extra, words", [
     (["--prompt", "a", "--prompt", "b"], ["--prompt", "2 times for 1 brush"]),
     (["--prompt", " "], ["--prompt", "non-empty"]),
-    (["--prompt", "a bump", "--clip", "nobody/no-such-clip"], ["--clip nobody/no-such-clip", "HF_HUB_OFFLINE"]),
+    (["--prompt", "a bump", "--clip", "nobody/no-such-clip"],
+     ["--clip nobody/no-such-clip", "HF_HUB_OFFLINE", "pass --clip DIR; or leave the CLIP score out with --no-clip"]),
     (["--out", "missing/r"], ["missing", "does not exist"]),
 ])
 def test_bad_options_are_one_line_and_write_nothing(tmp_path, fitted, capsys, monkeypatch, extra, words):

@@ -16,6 +16,7 @@ from diffusers import DDPMScheduler
 from vdm_mitsuba.config import GuidanceConfig
 from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.guidance import (
+    DEFAULT_MODEL,
     NEGATIVE_PROMPT,
     TEMPLATE,
     distillation_loss,
@@ -304,7 +305,7 @@ def test_uncached_hub_model_fails_fast_with_instructions():
     assert time.time() - start < 20 and float(out[0]) < 2
     assert "not in the local Hugging Face cache" in out[1]
     assert "hf download vdm-mitsuba-tests/not-cached --local-dir DIR" in out[1]
-    assert "--model DIR" in out[1]
+    assert out[1].startswith("model vdm-mitsuba-tests/not-cached: ") and out[1].endswith("pass model='DIR'")
 
 
 def test_path_that_is_neither_folder_nor_hub_id(tiny_folder):
@@ -343,8 +344,9 @@ def test_malformed_weighting(parts, prompt, problem):
 
 
 def test_weighting_needs_se_sds(parts):
-    refuses("needs --guidance se-sds", "sds", parts, "a dragon horn++")
-    refuses("needs --guidance se-sds", "csd", parts, "a (dragon horn)1.3")
+    assert refuses("needs", "sds", parts, "a dragon horn++") == (
+        "prompt 'a dragon horn++': weighting syntax (word+, (words)1.3) needs guidance='se-sds', sds takes plain text")
+    refuses("needs guidance='se-sds', csd takes", "csd", parts, "a (dragon horn)1.3")
     refuses("^negative_prompt = 'bad\\+': expected plain text", "se-sds", parts, "a horn", negative_prompt="bad+")
 
 
@@ -365,7 +367,8 @@ def test_cfg_scale_out_of_range(parts, scale):
 def test_unknown_guidance_and_v_prediction_model(parts):
     refuses("^guidance = 'vsd': expected one of se-sds, sds, csd", "vsd", parts, "a horn")
     v_model = dataclasses.replace(parts, scheduler=DDPMScheduler(prediction_type="v_prediction"))
-    refuses("epsilon-prediction", "sds", v_model, "a horn")
+    assert refuses("epsilon-prediction", "sds", v_model, "a horn") == (
+        f"model: expected an epsilon-prediction model such as {DEFAULT_MODEL}, got 'v_prediction'")
 
 
 # --- the real model, where it is available -------------------------------------------------
@@ -374,8 +377,6 @@ def test_unknown_guidance_and_v_prediction_model(parts):
 def test_stable_diffusion_2_1_base_step():
     """One SE-SDS step with the real weights (VDM_MITSUBA_MODEL, else the default hub id in the
     local cache); skipped where they are absent. A GPU check: minutes on a CPU."""
-    from vdm_mitsuba.guidance import DEFAULT_MODEL
-
     device = "cuda" if torch.cuda.is_available() else "cpu"
     dtype = torch.float16 if device == "cuda" else torch.float32
     try:

@@ -84,7 +84,7 @@ def test_other_weights_under_the_default_id_are_refused(tiny_model, tmp_path):
     assert refused(tmp_path) == (
         f"--model {model}: the cached {unet} has SHA256 {sha256(tiny_model / ORIGINAL_UNET)}, expected "
         f"{ORIGINAL_UNET_SHA256} (the original {ORIGINAL_MODEL} weights); to use other weights on purpose, "
-        "pass --model with their hub id or folder (used unchecked)")
+        "pass --model ID (their hub id or folder; used unchecked)")
 
 
 class FakeHub(http.server.BaseHTTPRequestHandler):
@@ -120,7 +120,7 @@ def test_hub_metadata_with_other_weights_is_refused_before_download(tmp_path):
         server.shutdown()
     assert line == (f"--model {DEFAULT_MODEL}: the hub's {ORIGINAL_UNET} (nothing was downloaded) has SHA256 "
                     f"{'f' * 64}, expected {ORIGINAL_UNET_SHA256} (the original {ORIGINAL_MODEL} weights); to use "
-                    "other weights on purpose, pass --model with their hub id or folder (used unchecked)")
+                    "other weights on purpose, pass --model ID (their hub id or folder; used unchecked)")
     # The UNet's metadata was asked for, no file (huggingface_hub also asks the hub for its agent list).
     assert f"HEAD /{DEFAULT_MODEL}/resolve/main/{ORIGINAL_UNET}" in FakeHub.requests
     assert not [request for request in FakeHub.requests if request.startswith("GET /sd2") or "/revision/" in request]
@@ -169,9 +169,9 @@ def test_old_id_cached_copy_is_used_only_when_it_matches(paper_cache, tiny_model
     with pytest.raises(InputError) as refusal:
         load(ORIGINAL_MODEL, capsys)
     assert str(refusal.value) == (
-        f"--model {ORIGINAL_MODEL}: the cached {repo / 'snapshots' / REVISION / ORIGINAL_UNET} has SHA256 {digest}, "
+        f"model {ORIGINAL_MODEL}: the cached {repo / 'snapshots' / REVISION / ORIGINAL_UNET} has SHA256 {digest}, "
         f"expected {'0' * 64} (the original {ORIGINAL_MODEL} weights); to use other weights on purpose, pass "
-        "--model with their hub id or folder (used unchecked)")
+        "model=ID (their hub id or folder; used unchecked)")  # the API's keyword; the CLI says --model ID
 
 
 UNCHECKED = f"used as it is, unchecked (the paper's weights are checked under {DEFAULT_MODEL} or {ORIGINAL_MODEL})"

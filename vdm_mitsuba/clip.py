@@ -25,25 +25,25 @@ class Clip:
     processor: object
     name: str
 
-    def check_text(self, text: str, name: str = "--prompt") -> None:
+    def check_text(self, text: str, name: str = "prompt") -> None:
         """Refuse a text longer than the text tower's context (CLIP would silently cut it)."""
         tokenizer = self.processor.tokenizer
         count = len(tokenizer(text).input_ids)
         if count > tokenizer.model_max_length:
             raise InputError(f"{name} {text!r}: {count} CLIP tokens, over {self.name}'s limit of "
-                             f"{tokenizer.model_max_length}")
+                             f"{tokenizer.model_max_length}", name)
 
 
 def _resolve(model: str) -> Path:
-    return resolve_model(model, "--clip", HUB_FILES, "a CLIP folder (config.json, processor files)",
-                         "; or leave the CLIP score out with --no-clip")
+    return resolve_model(model, "clip", HUB_FILES, "a CLIP folder (config.json, processor files)",
+                         "; or leave the CLIP score out with clip=None")
 
 
 def load_clip(model: str = DEFAULT_CLIP, device: str = "cpu") -> Clip:
     """CLIPModel and CLIPProcessor from a folder or the local cache copy of a hub id."""
     folder = _resolve(model)
     if not (folder / "config.json").is_file():
-        raise InputError(f"--clip {model}: {folder} has no config.json; expected a transformers CLIP folder")
+        raise InputError(f"clip {model}: {folder} has no config.json; expected a transformers CLIP folder", "clip")
     quiet_libraries()
     from transformers import CLIPModel, CLIPProcessor
 
@@ -51,8 +51,8 @@ def load_clip(model: str = DEFAULT_CLIP, device: str = "cpu") -> Clip:
         processor = CLIPProcessor.from_pretrained(folder)
         clip = CLIPModel.from_pretrained(folder)
     except (OSError, ValueError, TypeError) as error:
-        raise InputError(f"--clip {model}: cannot load a CLIP model from {folder}: "
-                         f"{str(error).splitlines()[0]}") from None
+        raise InputError(f"clip {model}: cannot load a CLIP model from {folder}: "
+                         f"{str(error).splitlines()[0]}", "clip") from None
     return Clip(clip.to(device).eval().requires_grad_(False), processor, model)
 
 

@@ -37,7 +37,7 @@ def clip_text(prompt: str) -> str:
     if not prompts.has_weighting(prompt):
         return prompt
     try:
-        prompts.check_syntax(prompt, "--prompt")
+        prompts.check_syntax(prompt, "prompt")
     except InputError:  # not weighting syntax Compel reads as such: CLIP gets the text as written
         return prompt
     return " ".join(text for text, _ in prompts.weighted_fragments(prompt))

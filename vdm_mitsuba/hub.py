@@ -17,9 +17,9 @@ SHA256 = re.compile(r"[0-9a-f]{64}")
 CHECKS = "vdm-mitsuba-sha256.json"
 
 
-def download_hint(model: str, flag: str) -> str:
+def download_hint(model: str, keyword: str) -> str:
     return (f"download it on a machine with network (hf download {model} --local-dir DIR), "
-            f"copy DIR here and pass {flag} DIR")
+            f"copy DIR here and pass {keyword}='DIR'")
 
 
 def hub_cache() -> Path:
@@ -45,16 +45,17 @@ def cached_copy(model: str, files: list[str]) -> Path | None:
         return None
 
 
-def download(model: str, flag: str, files: list[str], advice: str, before=None) -> Path:
-    """Fetches ``files`` of hub id ``model`` with one short try and returns the snapshot folder.
+def download(model: str, keyword: str, files: list[str], advice: str, before=None) -> Path:
+    """Fetches ``files`` of hub id ``model`` (given as API ``keyword``) with one short try and
+    returns the snapshot folder.
 
     before: called first, online (the hub's metadata may be checked there); its InputError passes.
     """
     from huggingface_hub import constants, snapshot_download
 
     if constants.HF_HUB_OFFLINE:
-        raise InputError(f"{flag} {model}: not a local folder and not in the local Hugging Face cache "
-                         f"(HF_HUB_OFFLINE is set); {advice}")
+        raise InputError(f"{keyword} {model}: not a local folder and not in the local Hugging Face cache "
+                         f"(HF_HUB_OFFLINE is set); {advice}", keyword)
     try:
         if before is not None:
             before()
@@ -63,24 +64,24 @@ def download(model: str, flag: str, files: list[str], advice: str, before=None) 
         raise
     except Exception as error:  # no network, no such repo, no access: all end the same way
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
-        raise InputError(f"{flag} {model}: not in the local Hugging Face cache and the download failed "
-                         f"({reason}); {advice}") from None
+        raise InputError(f"{keyword} {model}: not in the local Hugging Face cache and the download failed "
+                         f"({reason}); {advice}", keyword) from None
 
 
-def resolve_model(model: str, flag: str, files: list[str], expected: str, hint: str = "") -> Path:
+def resolve_model(model: str, keyword: str, files: list[str], expected: str, hint: str = "") -> Path:
     """The folder holding ``model`` (a folder, or a hub id whose ``files`` patterns are fetched).
 
-    flag: the option that named it (for messages).  expected: what a folder should be.
+    keyword: the API keyword that named it (for messages).  expected: what a folder should be.
     hint: extra advice appended to the download instructions.
     """
     path = Path(model).expanduser()
     if path.is_dir():
         return path
     if path.exists():
-        raise InputError(f"{flag} {model}: expected {expected} or a hub id, got a file")
+        raise InputError(f"{keyword} {model}: expected {expected} or a hub id, got a file", keyword)
     if not HUB_ID.fullmatch(model):
-        raise InputError(f"{flag} {model}: no such folder, and not a hub id of the form owner/name")
-    return cached_copy(model, files) or download(model, flag, files, download_hint(model, flag) + hint)
+        raise InputError(f"{keyword} {model}: no such folder, and not a hub id of the form owner/name", keyword)
+    return cached_copy(model, files) or download(model, keyword, files, download_hint(model, keyword) + hint)
 
 
 def hub_sha256(model: str, filename: str) -> str | None:

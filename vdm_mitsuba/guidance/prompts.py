@@ -39,7 +39,7 @@ def check_prompt(prompt: str, flag: str) -> None:
         raise InputError(f"{flag} {prompt!r}: expected a non-empty text", flag)
 
 
-def check_guidance_prompt(prompt: str, guidance: str, flag: str = "--prompt") -> None:
+def check_guidance_prompt(prompt: str, guidance: str, flag: str = "prompt") -> None:
     """What a prompt must be for ``guidance`` before any model is read: not empty, and valid
     weighting syntax for se-sds or none for the plain guidances (which would drop it)."""
     check_prompt(prompt, flag)
@@ -47,7 +47,7 @@ def check_guidance_prompt(prompt: str, guidance: str, flag: str = "--prompt") ->
         check_syntax(prompt, flag)
     elif has_weighting(prompt):
         raise InputError(f"{flag} {prompt!r}: weighting syntax (word+, (words)1.3) needs "
-                         f"--guidance se-sds, {guidance} takes plain text", flag)
+                         f"guidance='se-sds', {guidance} takes plain text", flag)
 
 
 def check_syntax(text: str, flag: str) -> None:

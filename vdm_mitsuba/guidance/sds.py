@@ -176,8 +176,8 @@ def make_guidance(name: str, components: DiffusionComponents, prompt: str,
     check_inputs(name, prompt, cfg_scale, negative_prompt)
     prediction = components.scheduler.config.prediction_type
     if prediction != "epsilon":
-        raise InputError(f"--model: expected an epsilon-prediction model such as "
-                         f"{DEFAULT_MODEL}, got {prediction!r}")
+        raise InputError(f"model: expected an epsilon-prediction model such as "
+                         f"{DEFAULT_MODEL}, got {prediction!r}", "model")
     tokenizer, text = components.tokenizer, prompts.apply_template(prompt, use_template)
     prompts.check_length(tokenizer, [negative_prompt], "negative_prompt", negative_prompt, False)
     if name == "se-sds":
