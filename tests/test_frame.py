@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from vdm_mitsuba.cli import main
+from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.files import read_exr
 from vdm_mitsuba.fitting import target_from_arrays
 from vdm_mitsuba.frame import UP_AXES, read_frame, rotation
@@ -117,3 +118,14 @@ def test_a_hole_is_optimised_with_the_reason_and_refused_a_computed_map(tmp_path
     assert code == 0 and "optimised: no exact bake, the mesh has no UVs; the mesh has 2 boundary loops (a hole in " \
         "the plane); wrote" in printed, printed
     assert read_exr(tmp_path / "b.exr").shape == (16, 16, 3)
+
+
+def test_the_api_names_the_mesh_frame_keyword():
+    import pyvista as pv
+
+    box = pv.Cube().triangulate()
+    with pytest.raises(InputError) as raised:
+        read_frame("box.ply", np.asarray(box.points), box.faces.reshape(-1, 4)[:, 1:])
+    assert str(raised.value) == (
+        "box.ply: a closed mesh (no boundary), so no sculpted plane to read the brush's frame from; expected a "
+        "displaced plane with its border at rest, or mesh_frame='brush' for a mesh already in brush space")

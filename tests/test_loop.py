@@ -136,8 +136,11 @@ def test_most_recent_steps_skipped_stops_the_run():
     weights = np.ones((RES * RES, 3), np.float32)
     opt = Optimisation(rest_positions(RES), RES, linear_loss(weights, range(3, 100)), OptimConfig(iterations=100),
                        RenderConfig(resolution=16, views=1), laplacian_of(rest_positions(RES)))
-    with pytest.raises(NonFiniteGradients, match=r"11 of the last 20 iterations .* non-finite"):
+    with pytest.raises(NonFiniteGradients) as raised:
         opt.run()
+    assert str(raised.value) == ("11 of the last 20 iterations had a non-finite (NaN or Inf) gradient and were "
+                                 "skipped, the last at iteration 13; with precision='fp16' or precision='bf16', "
+                                 "use precision='fp32'")
     assert opt.iteration == 3 + 11
 
 

@@ -142,8 +142,8 @@ def check_catalog(path: str) -> str:
     """A catalog path as Blender writes it: parts joined by '/', none empty, no ':' or line breaks."""
     parts = [part.strip() for part in path.replace("\\", "/").split("/")]
     if not all(parts) or re.search(r"[:\r\n]", path):
-        raise InputError(f"--catalog {path!r}: expected a catalog path like 'Text2VDM/horns' "
-                         "(parts separated by '/', none empty, no ':')")
+        raise InputError(f"catalog = {path!r}: expected a catalog path like 'Text2VDM/horns' "
+                         "(parts separated by '/', none empty, no ':')", "catalog")
     return "/".join(parts)
 
 

@@ -133,7 +133,7 @@ def choose_route(config: RunConfig, target: Target) -> Route:
             return Route(with_method(config, method), vdm, note, worst_stretch(vertices, faces, uvs))
         except UVError as err:
             if fit.method == method:
-                raise UVError(f"--method {method}: {fit.target or 'the target'}: {err}") from None
+                raise UVError(f"method {method}: {fit.target or 'the target'}: {err}", "method") from None
             reasons.append(str(err))
     why = "; ".join(dict.fromkeys(reasons))
     return Route(with_method(config, "optimise"), None, f"optimised: no exact bake, {why}", None)

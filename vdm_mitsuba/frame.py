@@ -100,7 +100,7 @@ def read_frame(name: str, vertices: np.ndarray, faces: np.ndarray, up_axis: str 
     loops = igl.boundary_loop_all(welded_faces)
     if not loops:
         raise InputError(f"{name}: a closed mesh (no boundary), so no sculpted plane to read the brush's frame from; "
-                         "expected a displaced plane with its border at rest, or --mesh-frame brush for a mesh "
+                         "expected a displaced plane with its border at rest, or mesh_frame='brush' for a mesh "
                          "already in brush space")
     rings = [np.asarray(welded[loop], np.float64) for loop in loops]
     areas = [0.5 * np.cross(r - r.mean(0), np.roll(r, -1, axis=0) - r.mean(0)).sum(0) for r in rings]

@@ -133,7 +133,7 @@ class Optimisation:
         if recent > SKIP_WINDOW // 2:
             raise NonFiniteGradients(f"{recent} of the last {SKIP_WINDOW} iterations had a non-finite (NaN or Inf) "
                                      f"gradient and were skipped, the last at iteration {self.iteration - 1}; "
-                                     "with --precision fp16 or bf16, use fp32")
+                                     "with precision='fp16' or precision='bf16', use precision='fp32'")
 
     def _mask_ends(self) -> bool:
         """Whether the mask has held for its share of the run and iterations of this level remain without it."""

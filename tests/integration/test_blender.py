@@ -271,6 +271,11 @@ def test_library_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, monk
         assert main(["blender-library", *brushes, "--out", str(target), *flags]) == 2, message
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1, err
+    with pytest.raises(InputError) as raised:  # from Python, named by its keyword
+        write_library([good], out / "a.blend", catalog="horns:big")
+    assert (str(raised.value), raised.value.keyword) == (
+        "catalog = 'horns:big': expected a catalog path like 'Text2VDM/horns' (parts separated by '/', none empty, "
+        "no ':')", "catalog")
     monkeypatch.setenv("VDM_BLENDER_PYTHON", str(tmp_path / "no-blender" / "python"))
     assert main(["blender-library", str(good), "--out", str(out / "a.blend")]) == 2
     assert "run: bash scripts/setup_blender.sh" in capsys.readouterr().err
