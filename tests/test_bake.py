@@ -2,9 +2,11 @@
 import numpy as np
 import pytest
 
+import vdm_mitsuba as vm
 from vdm_mitsuba.bake import UVError, bake
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.config import RunConfig
+from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.files import read_exr, write_exr
 from vdm_mitsuba.grid import grid_faces, grid_uvs, vdm_to_vertices
 from vdm_mitsuba.meshes import write_mesh
@@ -87,6 +89,11 @@ def test_uvs_short_of_the_square_fall_back_to_a_computed_map_or_are_refused(tmp_
     code, out = fit(tmp_path, mesh, 16, "--method", "bake")
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and "--method bake" in err and "uncovered" in err, err
+    assert list(out.parent.iterdir()) == []
+    with pytest.raises(InputError) as raised:  # from Python, named by its keyword
+        vm.fit(mesh, out=out, method="bake", resolution=16, iterations=1, render_res=16)
+    assert str(raised.value).startswith(f"method bake: {mesh}: the UVs leave 112 of 16x16 pixel centres uncovered")
+    assert raised.value.keyword == "method" and err.endswith(f"error: --{str(raised.value)}")
     assert list(out.parent.iterdir()) == []
 
 

@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vdm_mitsuba.brush import Brush
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.clip import tiny_clip
 from vdm_mitsuba.errors import InputError
@@ -93,7 +94,10 @@ def test_without_prompts_no_clip_is_loaded(tmp_path, fitted, capsys):
     assert rows(tmp_path / "r.json")[0]["clip_note"] == "no prompt"
 
 
-def test_a_missing_clip_is_named_by_its_keyword(tmp_path, fitted):
+def test_a_blank_prompt_and_a_missing_clip_are_named_by_their_keywords(tmp_path, fitted):
+    with pytest.raises(InputError) as raised:
+        Brush.load(fitted).evaluate(" ")
+    assert (str(raised.value), raised.value.keyword) == ("prompt = ' ': expected a non-empty text", "prompt")
     with pytest.raises(InputError) as raised:
         evaluate([fitted], "a bump", clip="nobody/no-such-clip", out=tmp_path / "r")
     assert (str(raised.value), raised.value.keyword) == (

@@ -174,7 +174,7 @@ class Brush:
 
         prompt = prompt if prompt is not None else self.prompt
         if prompt is not None and not prompt.strip():
-            raise InputError(f"prompt {prompt!r}: expected a non-empty text")
+            raise InputError(f"prompt = {prompt!r}: expected a non-empty text", "prompt")
         if isinstance(clip, (str, Path)):
             from .clip import load_clip
 

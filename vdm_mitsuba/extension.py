@@ -41,7 +41,7 @@ def default_executable() -> Path:
     beside = Path(sys.executable).absolute().with_name("vdm-mitsuba")
     found = beside if beside.is_file() else shutil.which("vdm-mitsuba")
     if found is None:
-        raise InputError("no vdm-mitsuba executable beside this Python or on PATH: pass --executable PATH")
+        raise InputError("no vdm-mitsuba executable beside this Python or on PATH: pass executable=PATH")
     return Path(found).absolute()
 
 
@@ -53,7 +53,7 @@ def build_extension(out, executable=None) -> Path:
         raise InputError(f"{out}: expected an extension file name ending in .zip")
     executable = Path(executable).absolute() if executable is not None else default_executable()
     if not executable.is_file():
-        raise InputError(f"--executable {executable}: no such file")
+        raise InputError(f"executable {executable}: no such file", "executable")
     with atomic_path(out) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("blender_manifest.toml", MANIFEST)
         archive.writestr("built.json", json.dumps({"executable": str(executable), "version": __version__}))

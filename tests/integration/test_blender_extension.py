@@ -15,8 +15,9 @@ import pytest
 from test_blender import blender_python
 
 from vdm_mitsuba.cli import main
+from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.export import export_brush
-from vdm_mitsuba.extension import default_executable
+from vdm_mitsuba.extension import build_extension, default_executable
 from vdm_mitsuba.files import read_exr, write_exr
 from vdm_mitsuba.initial import load_mask, spike_vdm
 from vdm_mitsuba.stamp import Dab, builtin_mesh, stamp
@@ -226,4 +227,7 @@ def test_prompt_weights_and_extension_bad_input(tmp_path, capsys):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1, err
+    with pytest.raises(InputError) as raised:  # from Python, named by its keyword
+        build_extension(tmp_path / "x.zip", tmp_path / "none")
+    assert (str(raised.value), raised.value.keyword) == (f"executable {tmp_path / 'none'}: no such file", "executable")
     assert list(tmp_path.iterdir()) == []
