@@ -1,5 +1,8 @@
 """vdm_mitsuba.cli.args: an error worded with API keywords, worded for the command line."""
-from vdm_mitsuba.cli.args import flag_message
+import argparse
+
+from vdm_mitsuba.cli import build_parser
+from vdm_mitsuba.cli.args import FLAGS, VALUE_FLAGS, flag_message
 from vdm_mitsuba.errors import InputError
 
 
@@ -37,3 +40,9 @@ def test_what_is_no_flag_or_the_users_text_stays_as_it_is():
     # generate's prompt is positional: named as it is, its hints still as flags
     assert cli("prompt 'a horn+': needs guidance='se-sds', sds takes plain text", "prompt", "generate") == \
         "prompt 'a horn+': needs --guidance se-sds, sds takes plain text"
+
+
+def test_every_flag_named_is_one_a_command_takes():
+    commands = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)).choices
+    taken = {flag for command in commands.values() for action in command._actions for flag in action.option_strings}
+    assert set(FLAGS.values()) | set(VALUE_FLAGS.values()) <= taken
