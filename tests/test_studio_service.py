@@ -43,7 +43,7 @@ def service(tmp_path, clip_folder):
     ({"negative_prompt": "ugly++"}, "negative_prompt = 'ugly++': expected plain text, the negative prompt is "
                                     "not weighted"),
     ({"guidance": "sds"}, "prompt 'A horn++ of a deer': weighting syntax (word+, (words)1.3) needs "
-                          "--guidance se-sds, sds takes plain text"),
+                          "guidance='se-sds', sds takes plain text"),  # the API's words
 ])
 def test_guidance_inputs_are_refused_before_a_run_folder_exists(service, tiny_model, options, expected):
     with pytest.raises(InputError) as error:
