@@ -2,7 +2,7 @@
 import argparse
 
 from vdm_mitsuba.cli import build_parser
-from vdm_mitsuba.cli.args import FLAGS, VALUE_FLAGS, flag_message
+from vdm_mitsuba.cli.args import FLAGS, VALUE_FLAGS, flag_hints, flag_message
 from vdm_mitsuba.errors import InputError
 
 
@@ -19,6 +19,12 @@ def test_a_hint_names_the_flag_as_it_is_typed():
         "MESH: a closed mesh; expected a plane, or --mesh-frame brush for one"
     assert cli("model m: to use other weights, pass model=ID (used unchecked)", "model") == \
         "--model m: to use other weights, pass --model ID (used unchecked)"
+
+
+def test_a_runs_note_names_flags_as_typed():
+    assert flag_hints("read as brush space turned from Y up (mesh_frame='brush' up_axis='Y')") == \
+        "read as brush space turned from Y up (--mesh-frame brush --up-axis Y)"
+    assert flag_hints("optimised (method='optimise')") == "optimised (--method optimise)"
 
 
 def test_a_keyword_whose_flag_has_another_name():

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from vdm_mitsuba.cli import main
+from vdm_mitsuba.cli.args import flag_hints
 from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.files import read_exr
 from vdm_mitsuba.fitting import target_from_arrays
@@ -54,16 +55,18 @@ def test_a_brush_space_mesh_is_used_as_it_is_and_says_so():
 def test_a_named_up_axis_wins_and_a_brush_frame_keeps_the_file():
     vertices, faces = sculpted_plane()
     flipped = exported(vertices, "NEGATIVE_Y", 1, (0, 0, 0))
-    assert read_frame("m.ply", flipped, faces, "NEGATIVE_Y").line.startswith("-Y-up mesh (--up-axis), 2 units wide")
+    line = read_frame("m.ply", flipped, faces, "NEGATIVE_Y").line
+    assert line.startswith("-Y-up mesh (up_axis='NEGATIVE_Y'), 2 units wide")
+    assert flag_hints(line).startswith("-Y-up mesh (--up-axis NEGATIVE_Y), 2 units wide")  # as fit prints it
     from vdm_mitsuba.config import FitConfig
 
     kept = target_from_arrays((vertices, faces), "m", FitConfig(mesh_frame="brush"))
     assert kept.vertices.tolist() == vertices.astype(np.float32).tolist()
-    assert kept.frame.line == "read as brush space, as it is (--mesh-frame brush)"
+    assert kept.frame.line == "read as brush space, as it is (mesh_frame='brush')"  # fit prints --mesh-frame brush
     turned = target_from_arrays((exported(vertices, "Y", 1, (0, 0, 0)), faces), "m",
                                 FitConfig(mesh_frame="brush", up_axis="Y"))
     assert np.abs(turned.vertices - vertices).max() < 1e-6
-    assert turned.frame.line == "read as brush space turned from Y up (--mesh-frame brush --up-axis Y)"
+    assert turned.frame.line == "read as brush space turned from Y up (mesh_frame='brush' up_axis='Y')"
 
 
 def refused(tmp_path, capsys, name, vertices, faces, *flags):

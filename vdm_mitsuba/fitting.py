@@ -117,7 +117,7 @@ def choose_route(config: RunConfig, target: Target) -> Route:
     if target.frame is not None and fit.mesh_frame == "auto":  # recorded, so --config reads it alike
         config = dataclasses.replace(config, fit=dataclasses.replace(fit, up_axis=target.frame.up))
     if fit.method == "optimise":
-        return Route(with_method(config, "optimise"), None, "optimised (--method optimise)", None)
+        return Route(with_method(config, "optimise"), None, "optimised (method='optimise')", None)
     reasons = []
     for method, mapped in (("bake", own_map), ("parameterise", computed_map)):
         if fit.method not in ("auto", method):
@@ -127,9 +127,9 @@ def choose_route(config: RunConfig, target: Target) -> Route:
             vdm = zero_border(bake(vertices, faces, uvs, config.grid.resolution, cover=method == "bake"))
             if method == "bake":
                 check_uv_border(target)
+            why = reasons[0] if reasons else "method='parameterise'"
             note = ("baked from the mesh's UVs (exact)" if method == "bake" else
-                    "baked through a computed parameterisation "
-                    f"(exact; {reasons[0] if reasons else '--method parameterise'})")
+                    f"baked through a computed parameterisation (exact; {why})")
             return Route(with_method(config, method), vdm, note, worst_stretch(vertices, faces, uvs))
         except UVError as err:
             if fit.method == method:

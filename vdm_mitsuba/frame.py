@@ -64,11 +64,11 @@ class Frame:
 
     @classmethod
     def kept(cls, up: str) -> "Frame":
-        """The frame of ``--mesh-frame brush``: the file's units and placement, turned from ``up``."""
+        """The frame of ``mesh_frame='brush'``: the file's units and placement, turned from ``up``."""
         if up in ("auto", "Z"):
-            return cls.as_it_is("read as brush space, as it is (--mesh-frame brush)")
+            return cls.as_it_is("read as brush space, as it is (mesh_frame='brush')")
         return cls(up, (0.0, 0.0, 0.0), 1.0, False,
-                   f"read as brush space turned from {_label(up)} up (--mesh-frame brush --up-axis {up})")
+                   f"read as brush space turned from {_label(up)} up (mesh_frame='brush' up_axis='{up}')")
 
     def to_brush(self, vertices: np.ndarray) -> np.ndarray:
         """(V, 3) float32 brush-space positions of the file's ``vertices`` (V, 3)."""
@@ -135,7 +135,7 @@ def read_frame(name: str, vertices: np.ndarray, faces: np.ndarray, up_axis: str 
     centre = rotation(up).T @ middle
     round_ = np.linalg.norm(turned[:, :2] - middle[:2], axis=1).max() < 1.02 * half  # a square's corners: 1.41
     names = ["".join(("-" if row[k] < 0 else "") + "xyz"[k] for k in range(3) if row[k]) for row in rotation(up)]
-    known = " (--up-axis)" if up_axis != "auto" else KNOWN.get(up, "")
+    known = f" (up_axis={up_axis!r})" if up_axis != "auto" else KNOWN.get(up, "")
     line = (f"{_label(up)}-up mesh{known}, {'round, ' if round_ else ''}{_number(2 * half)} units wide at "
             f"({', '.join(_number(c) for c in centre)}): read into brush space as X = {names[0]}, Y = {names[1]}, "
             f"Z = {names[2]}, 1 radius = {_number(half)} unit{'' if half == 1 else 's'}")

@@ -33,7 +33,12 @@ def flag_message(err: InputError, command: str = "") -> str:
         if keyword in FLAGS and keyword not in POSITIONAL.get(command, ()) and message.startswith(keyword + joint):
             message = FLAGS[keyword] + flag_joint + message[len(keyword + joint):]
             break
-    return HINT.sub(_typed, message)
+    return flag_hints(message)
+
+
+def flag_hints(text: str) -> str:
+    """``text`` (a message, a run's note) with each hint ``keyword=value`` as its flag is typed."""
+    return HINT.sub(_typed, text)
 
 
 def _typed(hint: re.Match) -> str:
