@@ -3,6 +3,8 @@ import numpy as np
 import pytest
 
 from vdm_mitsuba.cli import main
+from vdm_mitsuba.cli.args import flag_hints
+from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.files import read_exr
 from vdm_mitsuba.fitting import target_from_arrays
 from vdm_mitsuba.frame import UP_AXES, read_frame, rotation
@@ -53,16 +55,18 @@ def test_a_brush_space_mesh_is_used_as_it_is_and_says_so():
 def test_a_named_up_axis_wins_and_a_brush_frame_keeps_the_file():
     vertices, faces = sculpted_plane()
     flipped = exported(vertices, "NEGATIVE_Y", 1, (0, 0, 0))
-    assert read_frame("m.ply", flipped, faces, "NEGATIVE_Y").line.startswith("-Y-up mesh (--up-axis), 2 units wide")
+    line = read_frame("m.ply", flipped, faces, "NEGATIVE_Y").line
+    assert line.startswith("-Y-up mesh (up_axis='NEGATIVE_Y'), 2 units wide")
+    assert flag_hints(line).startswith("-Y-up mesh (--up-axis NEGATIVE_Y), 2 units wide")  # as fit prints it
     from vdm_mitsuba.config import FitConfig
 
     kept = target_from_arrays((vertices, faces), "m", FitConfig(mesh_frame="brush"))
     assert kept.vertices.tolist() == vertices.astype(np.float32).tolist()
-    assert kept.frame.line == "read as brush space, as it is (--mesh-frame brush)"
+    assert kept.frame.line == "read as brush space, as it is (mesh_frame='brush')"  # fit prints --mesh-frame brush
     turned = target_from_arrays((exported(vertices, "Y", 1, (0, 0, 0)), faces), "m",
                                 FitConfig(mesh_frame="brush", up_axis="Y"))
     assert np.abs(turned.vertices - vertices).max() < 1e-6
-    assert turned.frame.line == "read as brush space turned from Y up (--mesh-frame brush --up-axis Y)"
+    assert turned.frame.line == "read as brush space turned from Y up (mesh_frame='brush' up_axis='Y')"
 
 
 def refused(tmp_path, capsys, name, vertices, faces, *flags):
@@ -117,3 +121,14 @@ def test_a_hole_is_optimised_with_the_reason_and_refused_a_computed_map(tmp_path
     assert code == 0 and "optimised: no exact bake, the mesh has no UVs; the mesh has 2 boundary loops (a hole in " \
         "the plane); wrote" in printed, printed
     assert read_exr(tmp_path / "b.exr").shape == (16, 16, 3)
+
+
+def test_the_api_names_the_mesh_frame_keyword():
+    import pyvista as pv
+
+    box = pv.Cube().triangulate()
+    with pytest.raises(InputError) as raised:
+        read_frame("box.ply", np.asarray(box.points), box.faces.reshape(-1, 4)[:, 1:])
+    assert str(raised.value) == (
+        "box.ply: a closed mesh (no boundary), so no sculpted plane to read the brush's frame from; expected a "
+        "displaced plane with its border at rest, or mesh_frame='brush' for a mesh already in brush space")

@@ -65,7 +65,7 @@ class Brush:
         """Reads a brush EXR (half or float32) whose channels follow preset ``axes`` (``blender``,
         ``text2vdm`` for the authors' released EXRs, ``3dcoat``), and the TOML beside it, if any."""
         path = Path(path)
-        axis_presets.check_preset(axes, "axes")
+        axis_presets.check_preset(axes)
         vdm = axis_presets.to_blender(read_exr(path), axes)
         config_path = path.with_suffix(".toml")
         config = RunConfig.load(config_path) if config_path.is_file() else None
@@ -182,7 +182,7 @@ class Brush:
 
         prompt = prompt if prompt is not None else self.prompt
         if prompt is not None and not prompt.strip():
-            raise InputError(f"prompt {prompt!r}: expected a non-empty text")
+            raise InputError(f"prompt = {prompt!r}: expected a non-empty text", "prompt")
         if isinstance(clip, (str, Path)):
             from .clip import load_clip
 
