@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import InputError
-from .hub import quiet_libraries, resolve_model
+from .hub import quiet_loading, resolve_model
 
 DEFAULT_CLIP = "openai/clip-vit-base-patch32"
 # The PyTorch weights and the processor's files; the hub repo also holds TF and Flax copies.
@@ -44,7 +44,7 @@ def load_clip(model: str = DEFAULT_CLIP, device: str = "cpu") -> Clip:
     folder = _resolve(model)
     if not (folder / "config.json").is_file():
         raise InputError(f"clip {model}: {folder} has no config.json; expected a transformers CLIP folder", "clip")
-    quiet_libraries()
+    quiet_loading()
     from transformers import CLIPModel, CLIPProcessor
 
     try:
@@ -62,7 +62,7 @@ def tiny_clip(seed: int = 0) -> Clip:
     It reads 32 px images and uses the tiny diffusion model's CLIP tokenizer; its scores mean
     nothing, they only exercise the code path. The global torch RNG is left untouched.
     """
-    quiet_libraries()  # first: importing the image processor is what warns
+    quiet_loading()  # first: importing the image processor is what warns
     import torch
     from transformers import CLIPConfig, CLIPImageProcessor, CLIPModel, CLIPProcessor
 

@@ -140,7 +140,7 @@ def sha256_once(path: Path, record: Path) -> tuple[str, bool]:
     return digest, False
 
 
-def quiet_libraries() -> None:
+def quiet_loading() -> None:
     """Weight-loading bars and optional-backend notices are noise on an artist's terminal; the
     environment switches come too late when some module imported these libraries first."""
     import diffusers.utils.logging

@@ -18,7 +18,7 @@ from transformers import CLIPTextModel, CLIPTokenizer
 
 from .. import hub
 from ..errors import InputError
-from ..hub import quiet_libraries, resolve_model
+from ..hub import quiet_loading, resolve_model
 from . import defaults
 from .defaults import DEFAULT_MODEL, DOWNLOAD_BYTES, HUB_FILES, ORIGINAL_MODEL, ORIGINAL_UNET
 
@@ -112,7 +112,7 @@ def load_components(model: str = DEFAULT_MODEL, device: str | torch.device = "cp
     The UNet and VAE take ``dtype`` (float32 as the authors run; float16 on CUDA halves memory
     and time, opt-in); the text encoder stays float32, its embeddings are cast where used.
     """
-    quiet_libraries()
+    quiet_loading()
     folder, weights = _resolve(model)
     missing = [name for name, (marker, _) in _PARTS.items() if not (folder / name / marker).is_file()]
     if missing:
