@@ -2,12 +2,16 @@
 
     python scripts/bench_iteration.py [--resolution 512] [--render-res 512] [--views 4] [--repeats 5] [--json]
     python scripts/bench_iteration.py --guidance sd21 [--json]
+    python scripts/bench_iteration.py --renderer-threads 2     # the renderer as it ran before: N threads
 
 Medians over --repeats iterations after one warm-up (which compiles Dr.Jit's kernels).
 cholespy_solve_s solves the same system with cholespy, the solver the Large Steps authors ship,
 for comparison only (it is not a dependency of the package). The benchmark's grid starts flat
 (the default zero VDM), which the package solves spectrally (`solver`); spike_solve_s and
 spike_cholespy_solve_s time the general, factorised path on the spike pattern's Laplacian.
+The renderer runs Dr.Jit on one thread on the CPU (vdm_mitsuba/render.py says why);
+--renderer-threads N times it on N instead, as a comparison (its gradients are then not
+repeatable).
 
 --guidance sd21 adds the SE-SDS stage (VAE encode, UNet with CFG, VAE backward) with modules
 of Stable Diffusion 2.1-base's size holding random weights (the cost does not depend on the
@@ -130,6 +134,8 @@ def main():
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--guidance", choices=["none", "sd21"], default="none",
                         help="also time the SE-SDS stage with SD 2.1-base-sized modules")
+    parser.add_argument("--renderer-threads", type=int, default=1,
+                        help="Dr.Jit threads for the renderer (the package uses 1; more for comparison)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
 
@@ -139,6 +145,10 @@ def main():
                        lambda step: ((step.normals - target) ** 2).mean(),
                        OptimConfig(iterations=10 ** 6), RenderConfig(resolution=args.render_res, views=args.views),
                        laplacian)
+    if args.renderer_threads != 1:
+        import drjit as dr
+
+        dr.set_thread_count(args.renderer_threads)
     cameras = sample_cameras(np.random.default_rng(0), args.views)
     vertices = torch.from_numpy(run.vertices).requires_grad_(True)
     state = {}
@@ -167,6 +177,7 @@ def main():
     spike_cholespy_solve = timed(lambda: spike_chol(rhs_torch), args.repeats)
     result = {
         "resolution": args.resolution, "render_resolution": args.render_res, "views": args.views,
+        "renderer_threads": args.renderer_threads,
         "render_forward_s": round(render_forward, 4),
         "render_backward_s": round(render_total - render_forward, 4),
         "solver": type(run.solver).__name__,

@@ -51,8 +51,7 @@ def render_check(device: str, grid: int, render_res: int) -> dict:
         renderer = NormalRenderer(grid_faces(grid), len(vertices), render_res, 4, device=where)
         v = torch.from_numpy(vertices).to(where).requires_grad_(True)
         normals = renderer.render(v, cameras, seed=3)
-        with renderer.deterministic_gradients():  # as the loop runs it (fixed sum order on the CPU)
-            (normals * weights.to(where)).sum().backward()
+        (normals * weights.to(where)).sum().backward()
         out[name] = normals.detach().cpu().numpy(), v.grad.cpu().numpy()
     (n0, g0), (n1, g1) = out["reference"], out["device"]
     return {"grid": grid, "render_resolution": render_res,

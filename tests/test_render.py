@@ -286,3 +286,24 @@ def test_a_static_mesh_renders_as_a_moving_one_from_every_camera(space):
         cameras = sample_cameras(np.random.default_rng(seed), 2)
         a, b = static.render(vertices, cameras, seed), moving.render(vertices, cameras, seed)
         assert torch.equal(a, b) and (a != BACKGROUND).any()
+
+
+def test_the_cpu_renderer_runs_dr_jit_on_one_thread_so_gradients_repeat():
+    """One thread, set once: the atomic sums that make vertex gradients keep their order (a pool
+    shrunk for each backward pass and grown again could hang Dr.Jit 1.5)."""
+    import drjit as dr
+
+    from vdm_mitsuba.grid import vdm_to_vertices
+    from vdm_mitsuba.initial import spike_vdm
+
+    vertices = vdm_to_vertices(spike_vdm(32) * 0.5)
+    renderer = NormalRenderer(grid_faces(32), len(vertices), 64, 2)
+    assert dr.thread_count() == 1
+    cameras = sample_cameras(np.random.default_rng(0), 2)
+    weights = torch.from_numpy(np.random.default_rng(1).random((2, 64, 64, 3), np.float32))
+    grads = []
+    for _ in range(3):
+        v = torch.from_numpy(vertices).requires_grad_(True)
+        (renderer.render(v, cameras, seed=3) * weights).sum().backward()
+        grads.append(v.grad.numpy())
+    assert np.abs(grads[0]).max() > 0 and all(np.array_equal(grads[0], g) for g in grads[1:])

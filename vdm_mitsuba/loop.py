@@ -90,8 +90,7 @@ class Optimisation:
         step = Step(iteration=self.iteration, iterations=opt.iterations, vertices=vertices, cameras=cameras,
                     generator=generator, render_seed=self._seed(1), render=self.renderer.render)
         loss = self.loss_term(step)
-        with self.renderer.deterministic_gradients():
-            loss.backward()
+        loss.backward()
         grad = vertices.grad.cpu().numpy() if vertices.grad is not None else np.zeros_like(self.vertices)
         normals = None if step.rendered is None else step.rendered.detach().cpu()
         if not np.isfinite(grad).all():  # an fp16/bf16 overflow: stepping would poison u and Adam for good

@@ -13,7 +13,6 @@ Normal spaces (docs/fidelity.md compares them with the release and the paper):
            the camera: a frontal face is (0.5, 0.5, 1)).
   world    face normals in brush space, +Z up: the flat plane is (0.5, 0.5, 1) from any view.
 """
-import contextlib
 import math
 from dataclasses import dataclass
 
@@ -106,6 +105,16 @@ class NormalRenderer:
         import drjit as dr
 
         self.mi, self.dr = mi, dr
+        # On the CPU Dr.Jit runs on one thread, set once for the process. Vertex gradients are
+        # sums over pixels accumulated with atomics; across threads their order, and so the last
+        # bits, vary from run to run, and the optimisation amplifies those bits: one thread fixes
+        # the order, so a seeded or resumed run repeats exactly. The pool is not shrunk for each
+        # backward pass and grown again: Dr.Jit 1.5's pool can miss the wake-up of a worker that
+        # is parking as it is told to stop, and the run then hangs for good (it did in the test
+        # suite). The forward pass's cost: scripts/bench_iteration.py --renderer-threads.
+        # CUDA's atomic sums have no fixed order at all (docs/gpu.md).
+        if device == "cpu":
+            dr.set_thread_count(1)
         self.resolution, self.views, self.fov, self.normal_space = resolution, views, fov, normal_space
         self.static, self._placed = static, False
         self.faces = torch.from_numpy(np.asarray(faces, np.int64))
@@ -149,25 +158,6 @@ class NormalRenderer:
         self._order = mi.UInt32(((row * views * resolution + view * resolution + col) * 3 + channel).ravel())
 
         self._render = render_drjit
-
-    @contextlib.contextmanager
-    def deterministic_gradients(self):
-        """Runs Dr.Jit's kernels on one thread inside the block (meant for the backward pass).
-
-        Vertex gradients are sums over pixels accumulated with atomics; across threads their
-        order, and so the last bits, vary from run to run, and the optimisation amplifies those
-        bits. One thread fixes the order, so a seeded run, or a resumed one, repeats exactly.
-
-        Only on the CPU (llvm): CUDA kernels' atomic sums, Dr.Jit's and torch's backward alike,
-        have no fixed order, so a seeded ``--device cuda`` run does not repeat bit for bit
-        (docs/gpu.md); the thread count does nothing there.
-        """
-        threads = self.dr.thread_count()
-        self.dr.set_thread_count(1)
-        try:
-            yield
-        finally:
-            self.dr.set_thread_count(threads)
 
     def render(self, vertices: torch.Tensor, cameras: list[Camera], seed: int = 0) -> torch.Tensor:
         """(N, R, R, 3) float32 in [0, 1] for vertices (V, 3); differentiable w.r.t. ``vertices``.
