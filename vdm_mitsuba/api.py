@@ -22,9 +22,7 @@ from .checks import check_run, check_target
 from .config import RunConfig, check_device_precision, read_toml, recorded_threads, resolve_config, run_options
 from .errors import InputError
 from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES
-from .jobs import Callback, RunFolder, run_job, run_threads, torch_threads
-
-SNAPSHOT_EVERY = {"fit": 0, "generate": 500}  # iterations between snapshots and checkpoints
+from .jobs import SNAPSHOT_EVERY, Callback, RunFolder, run_job, run_threads, torch_threads
 
 
 @dataclass(frozen=True)

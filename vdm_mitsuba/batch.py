@@ -34,10 +34,9 @@ from typing import Callable
 from .config import RunConfig, resolve_config
 from .errors import InputError
 from .files import check_output_path
-from .jobs import RunFolder
+from .jobs import SNAPSHOT_EVERY, RunFolder
 from .prompt_file import Entry, absolute
 
-SNAPSHOT_EVERY = 500  # iterations between checkpoints (and snapshots), as for generate
 RETRIES = 3  # times a brush whose worker died is started again (from its checkpoint)
 CONNECT_TIMEOUT = 5.0  # seconds to wait for a Ray head's port to answer
 
@@ -93,14 +92,15 @@ class Results:
                      f"# Batch: {len(rows)} of {len(self.order)} brushes\n\n{table}")
 
 
-def brush_folder(folder: Path, entry: Entry, half: bool = False, snapshot_every: int = SNAPSHOT_EVERY) -> RunFolder:
+def brush_folder(folder: Path, entry: Entry, half: bool = False,
+                 snapshot_every: int = SNAPSHOT_EVERY["generate"]) -> RunFolder:
     """The run folder of ``entry``'s brush DIR/NAME.exr, resuming from its checkpoint when there is one."""
     run = RunFolder(folder / f"{entry.name}.exr", half, snapshot_every)
     return dataclasses.replace(run, resume=run.checkpoint.is_file())
 
 
 def make_brush(entry: Entry, config: RunConfig, folder: Path, guide, half: bool = False,
-               snapshot_every: int = SNAPSHOT_EVERY, callback: Callable | None = None) -> dict:
+               snapshot_every: int = SNAPSHOT_EVERY["generate"], callback: Callable | None = None) -> dict:
     """Runs one brush to DIR/NAME.exr, .toml and .png as a recorded run (from its checkpoint when
     there is one); returns its results row. ``callback`` as for ``vm.generate``."""
     from .recorded import recorded_run
@@ -191,7 +191,7 @@ def run_on_ray(ray, jobs: list[tuple[Entry, RunConfig]], folder: Path, half: boo
 
 
 def run_batch(entries: list[Entry], out, *, ray: str | None = None, library=None, config=None, half: bool = False,
-              snapshot_every: int = SNAPSHOT_EVERY, callback: Callable | None = None,
+              snapshot_every: int = SNAPSHOT_EVERY["generate"], callback: Callable | None = None,
               report: Callable[[str], None] | None = None, **options) -> list[dict]:
     """Makes each entry's brush under folder ``out`` (made if missing) and returns the results
     rows in entry order.

@@ -35,6 +35,7 @@ from .vdm import resample
 
 # callback(iteration, loss, brush so far) -> False to stop the run (its checkpoint saved)
 Callback = Callable[[int, float, Brush], object]
+SNAPSHOT_EVERY = {"fit": 0, "generate": 500}  # each command's iterations between snapshots and checkpoints
 
 
 # A recorded run's states (its status file): waiting, going, stopped (with its checkpoint, if
@@ -243,15 +244,14 @@ def stop_requests():
             signal.signal(sig, handler)
 
 
-def run_job(config: RunConfig, loss_term, outputs: RunFolder, callback: Callback | None = None,
-            threads: int | None = None) -> Brush:
+def run_job(config: RunConfig, loss_term, outputs: RunFolder, callback: Callback | None = None) -> Brush:
     """Runs the optimisation with snapshots, checkpoints and ``callback``, writes the outputs and
     returns the brush. A stop (signal, or ``callback`` returning False) saves the checkpoint and
-    raises ``Interrupted`` carrying the brush so far. ``threads``: torch's thread count the run
-    is under (``torch_threads``), recorded in its checkpoints and ``brush.info['threads']``."""
+    raises ``Interrupted`` carrying the brush so far. Torch's thread count the run is under
+    (``torch_threads``) is recorded in its checkpoints and ``brush.info['threads']``."""
     import torch
 
-    threads = threads or torch.get_num_threads()
+    threads = torch.get_num_threads()
     run = build_optimisation(config, loss_term)
     if outputs.resume:
         load_checkpoint(outputs.checkpoint, run, config)
