@@ -36,8 +36,7 @@ class VDM_MITSUBA_PT_panel(bpy.types.Panel):
         box = section(layout, "Brush from Text", "FONT_DATA")
         box.prop(options, "prompt", text="")
         box.label(text=options.weights or "Weights: word+ = 1.1, word++ = 1.21, (words)1.3")
-        fields(box, options, "model", "iterations", "resolution", "render_res", "views", "guidance", "cfg_scale",
-               "seed", "device", "negative_prompt", "snapshot_every", "init_from_sculpt")
+        fields(box, options, *settings.GENERATE_FLAGS, "init_from_sculpt")  # the options generate is given
         obj = context.active_object
         if obj is not None and obj.type == "MESH":
             box.prop_search(options, "mask_group", obj, "vertex_groups")

@@ -15,7 +15,7 @@ import numpy as np
 
 from .. import api
 from ..brush import Brush
-from ..checks import check_run, check_target
+from ..checks import check_run
 from ..clip import DEFAULT_CLIP
 from ..config import resolve_config
 from ..errors import InputError
@@ -186,7 +186,6 @@ class StudioService:
         if not target:
             raise InputError("target: expected a PLY / OBJ mesh or a VDM EXR to fit")
         target = Path(target)
-        check_target(target)
         check_run("fit", resolve_config("fit", str(target), mask_ratio=mask.ratio, **settings))
         shape_files = self._shape_files(shape, MaskRequest((), mask.upload, mask.ratio), settings["resolution"])
 
@@ -200,11 +199,12 @@ class StudioService:
         """What writes a run's initial shape (init.exr, made and checked here) and mask (mask.png)
         into its folder; returns their fields."""
         init = self.initial_shape(shape, resolution)
-        painted = None
+        painted = painted_region(list(mask.strokes)) if mask.strokes and not mask.upload else None
+        if painted is not None and not painted.any():
+            painted = None  # strokes that paint nothing: no mask
         if mask.upload:
             region_mask(mask.upload, resolution)
-        elif mask.strokes and painted_region(list(mask.strokes)).any():
-            painted = painted_region(list(mask.strokes))
+        elif painted is not None:
             region_mask(painted, resolution, "mask painting")
 
         def write(folder: Path) -> dict:
