@@ -13,7 +13,7 @@ sculpt has). Routes:
 - ``bake``: ``--method bake``, the mesh's own UVs;
 - ``parameterise``: the whole command ``vdm-mitsuba fit TARGET --method parameterise`` as a user
   runs it (a subprocess: its wall time includes starting Python), the computed map fit uses
-  (vdm_mitsuba.parameterize: uniform harmonic over the polygons' sides);
+  (vdm_mitsuba.fitting.mapping: uniform harmonic over the polygons' sides);
 - ``cotangent``, ``slim``: the alternatives measured against it, baked the same way: libigl's
   cotangent harmonic map, and SLIM_ITERATIONS of SLIM (symmetric Dirichlet, boundary held) from
   fit's map; their wall time is the map and the bake only (a map made once per target);
@@ -43,16 +43,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from make_scenes import SHAPES, claw, ear, hook, remeshed_mesh, shape_mesh, shape_vdm
 
 import vdm_mitsuba as vm
+from vdm_mitsuba.files import read_exr
 
 # The scores below need the grid mesh, the distance measure, the target as fit reads it and the
 # maps fit does not use, which the public API does not expose.
-from vdm_mitsuba.bake import bake
-from vdm_mitsuba.files import read_exr
-from vdm_mitsuba.fitting import computed_map, load_target
+from vdm_mitsuba.fitting.bake import bake
+from vdm_mitsuba.fitting.mapping import worst_stretch
+from vdm_mitsuba.fitting.routes import computed_map
+from vdm_mitsuba.fitting.targets import load_target
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
 from vdm_mitsuba.meshes import read_mesh, symmetric_surface_distance, write_ply
 from vdm_mitsuba.metrics import self_intersection_ratio
-from vdm_mitsuba.parameterize import worst_stretch
 from vdm_mitsuba.vdm import resample, zero_border
 
 ROOT = Path(__file__).resolve().parent.parent

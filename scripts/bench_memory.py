@@ -34,7 +34,7 @@ def measure(variant: str, iterations: int) -> dict:
     from bench_iteration import sd21_sized_sds
 
     from vdm_mitsuba.config import GuidanceConfig, OptimConfig, RunConfig
-    from vdm_mitsuba.jobs import RunFolder, run_job
+    from vdm_mitsuba.runs.folder import RunFolder, run_job
 
     sds = sd21_sized_sds()
     if variant == "vae_levers_off":

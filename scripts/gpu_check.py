@@ -62,7 +62,7 @@ def render_check(device: str, grid: int, render_res: int) -> dict:
 def fit_check(device: str, resolution: int, iterations: int, folder: Path) -> dict:
     from vdm_mitsuba.api import fit_from_config
     from vdm_mitsuba.config import FitConfig, GridConfig, OptimConfig, RenderConfig, RunConfig
-    from vdm_mitsuba.jobs import RunFolder
+    from vdm_mitsuba.runs.folder import RunFolder
 
     config = RunConfig(grid=GridConfig(resolution=resolution), render=RenderConfig(resolution=256, device=device),
                        optim=OptimConfig(iterations=iterations, lr=0.03),
@@ -76,7 +76,7 @@ def fit_check(device: str, resolution: int, iterations: int, folder: Path) -> di
 
 def generate_timing(loss, config, folder: Path, name: str) -> dict:
     """Runs ``generate``'s loop and writing (jobs.run_job) and times it per iteration."""
-    from vdm_mitsuba.jobs import RunFolder, run_job
+    from vdm_mitsuba.runs.folder import RunFolder, run_job
 
     if torch.cuda.is_available():
         torch.cuda.reset_peak_memory_stats()

@@ -9,7 +9,7 @@ ending in " (a)" .. " (f)" is a geometric structure on that base mesh, any other
   geometric structures the category's initial shape and region mask from scenes/suite/
                        (scripts/make_suite_scenes.py; d is the built-in spike), mask held
                        for the whole run (mask_ratio 1, the paper's setting)
-Each line becomes a batch entry with those as its overrides (vdm_mitsuba.batch), named
+Each line becomes a batch entry with those as its overrides (vdm_mitsuba.runs.batch), named
 NN_prompt_words, and the batch makes the brushes in OUT/brushes (EXR, TOML, preview PNG and the
 batch's own table): here one after another with the model loaded once, or with --ray on a Ray
 cluster. Rerunning the same command keeps finished brushes and continues an interrupted one
@@ -26,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from vdm_mitsuba.batch import entry_configs, run_batch
 from vdm_mitsuba.cli.args import flag_message
 from vdm_mitsuba.config import run_options
 from vdm_mitsuba.errors import InputError, exit_status
 from vdm_mitsuba.progress import quiet_libraries
-from vdm_mitsuba.prompt_file import parse_prompts, read_lines
+from vdm_mitsuba.runs.batch import entry_configs, run_batch
+from vdm_mitsuba.runs.prompt_file import parse_prompts, read_lines
 
 REPO = Path(__file__).resolve().parent.parent
 SUITE = REPO / "scenes" / "suite"

@@ -8,7 +8,7 @@ import vdm_mitsuba as vm
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.config import RunConfig, read_toml, run_options
 from vdm_mitsuba.files import read_exr
-from vdm_mitsuba.fitting import displaced_pixels
+from vdm_mitsuba.fitting.targets import displaced_pixels
 from vdm_mitsuba.initial import spike_vdm
 from vdm_mitsuba.stamp import VIEWS, Dab, builtin_mesh, stamp
 
@@ -111,11 +111,11 @@ def test_a_run_of_a_toml_reads_it_once_for_its_fields_and_threads(guide, tmp_pat
 
 def test_a_fit_reads_its_target_file_once(tmp_path, monkeypatch):
     """check_run reads the target to check it, and the fit goes on with what it read."""
-    from vdm_mitsuba import fitting
+    from vdm_mitsuba.fitting import targets
 
     vm.Brush(spike_vdm(16) * 0.5).save(tmp_path / "t.exr")
-    reads, load_target = [], fitting.load_target
-    monkeypatch.setattr(fitting, "load_target", lambda path, fit: reads.append(path) or load_target(path, fit))
+    reads, load_target = [], targets.load_target
+    monkeypatch.setattr(targets, "load_target", lambda path, fit: reads.append(path) or load_target(path, fit))
     vm.fit(tmp_path / "t.exr", iterations=1, resolution=16, render_res=32, views=1)
     assert reads == [str(tmp_path / "t.exr")]
 

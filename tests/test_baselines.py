@@ -10,9 +10,9 @@ import torch
 from vdm_mitsuba.cli import build_parser
 from vdm_mitsuba.config import GridConfig, OptimConfig, RenderConfig, RunConfig, resolve_config
 from vdm_mitsuba.grid import border_mask, grid_faces, rest_positions
-from vdm_mitsuba.jobs import build_optimisation
 from vdm_mitsuba.laplacian import mesh_laplacian
 from vdm_mitsuba.regularize import LaplacianRegularization
+from vdm_mitsuba.runs.folder import build_optimisation
 from vdm_mitsuba.sobolev import FactorisedSolver
 from vdm_mitsuba.step import Step
 

@@ -1,4 +1,4 @@
-"""vdm_mitsuba.checks: one check before any run, the same refusals for every door."""
+"""vdm_mitsuba.runs.checks: one check before any run, the same refusals for every door."""
 import numpy as np
 import pytest
 

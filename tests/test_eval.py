@@ -54,7 +54,7 @@ def generated(tmp_path_factory):
     """A brush as ``generate`` makes it (tiny diffusion model, in process), its TOML beside it."""
     from vdm_mitsuba.config import GridConfig, GuidanceConfig, OptimConfig, RenderConfig, RunConfig
     from vdm_mitsuba.guidance import make_guidance, tiny_components
-    from vdm_mitsuba.jobs import RunFolder, run_job
+    from vdm_mitsuba.runs.folder import RunFolder, run_job
 
     out = tmp_path_factory.mktemp("gen") / "horn.exr"
     config = RunConfig(GridConfig(16, "spike"), RenderConfig(32, 2), OptimConfig(iterations=2),

@@ -5,8 +5,8 @@ from vdm_mitsuba.api import fit_from_config
 from vdm_mitsuba.config import COMMAND_DEFAULTS, FitConfig, GridConfig, OptimConfig, RenderConfig, RunConfig
 from vdm_mitsuba.files import write_exr
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
-from vdm_mitsuba.jobs import RunFolder
 from vdm_mitsuba.meshes import symmetric_surface_distance, write_ply
+from vdm_mitsuba.runs.folder import RunFolder
 from vdm_mitsuba.vdm import pixel_positions, zero_border
 
 
@@ -105,7 +105,7 @@ def test_fit_may_look_from_below_the_plane_and_generate_may_not():
 def test_the_sampled_surface_term_pulls_only_its_samples_and_repeats_per_seed():
     import torch
 
-    from vdm_mitsuba.fitting import SurfaceMatch
+    from vdm_mitsuba.fitting.match import SurfaceMatch
     from vdm_mitsuba.step import Step
 
     rng = np.random.default_rng(0)
@@ -126,7 +126,7 @@ def test_the_sampled_surface_term_pulls_only_its_samples_and_repeats_per_seed():
 def test_the_surface_term_repeats_bit_for_bit_where_many_points_share_a_vertex():
     import torch
 
-    from vdm_mitsuba.fitting import SurfaceMatch
+    from vdm_mitsuba.fitting.match import SurfaceMatch
     from vdm_mitsuba.step import Step
 
     rng = np.random.default_rng(0)

@@ -6,8 +6,8 @@ from vdm_mitsuba.cli import main
 from vdm_mitsuba.cli.args import flag_hints
 from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.files import read_exr
-from vdm_mitsuba.fitting import target_from_arrays
-from vdm_mitsuba.frame import UP_AXES, read_frame, rotation
+from vdm_mitsuba.fitting.frame import UP_AXES, read_frame, rotation
+from vdm_mitsuba.fitting.targets import target_from_arrays
 from vdm_mitsuba.grid import grid_faces
 from vdm_mitsuba.meshes import write_mesh
 

@@ -117,7 +117,7 @@ def test_resume_with_another_config_is_refused(tmp_path, tiny_model, capsys):
     assert generate(tmp_path, tiny_model, "--iterations", "2", "--snapshot-every", "1") == 0
     # A finished run removes its checkpoint: make one by stopping a run at its first snapshot.
     from vdm_mitsuba.guidance import load_components, make_guidance
-    from vdm_mitsuba.jobs import build_optimisation, save_checkpoint
+    from vdm_mitsuba.runs.folder import build_optimisation, save_checkpoint
 
     config = RunConfig.load(tmp_path / "brush.toml")
     run = build_optimisation(config, make_guidance("se-sds", load_components(str(tiny_model)), "A horn++ of a deer"))

@@ -10,7 +10,7 @@ import vdm_mitsuba as vm
 from vdm_mitsuba.config import resolve_config
 from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.files import read_exr
-from vdm_mitsuba.jobs import DONE, FAILED, INTERRUPTED, QUEUED, RUNNING
+from vdm_mitsuba.runs.folder import DONE, FAILED, INTERRUPTED, QUEUED, RUNNING
 from vdm_mitsuba.studio.runs import RunQueue
 
 SMALL = {"resolution": 16, "render_res": 32, "views": 1}

@@ -7,8 +7,9 @@
 
 The public names are listed in ``__all__`` (docs/api.md). Pipeline, one module per stage: vdm
 (conventions) -> initial (shapes, masks) -> grid (mesh) -> render (Mitsuba normals) -> loss
-terms (step, fit, guidance) -> sobolev + adam -> loop -> jobs -> api, with files, export,
-preview, stamp and evaluate for finished brushes.
+terms (step, fit, guidance) -> sobolev + adam -> loop -> runs (the run folder) -> api; fitting
+(targets, routes, bakes), blender (brush assets, the extension); files, export, preview, stamp and
+evaluate for finished brushes.
 """
 __version__ = "0.1.0"
 
@@ -16,7 +17,7 @@ __version__ = "0.1.0"
 _PUBLIC = {
     "Brush": "brush", "Guide": "api", "load_guide": "api", "generate": "api", "fit": "api",
     "RunConfig": "config", "run_options": "config", "InputError": "errors", "Interrupted": "errors",
-    "check_run": "checks", "check_target": "checks", "initial_shape": "initial", "region_mask": "initial",
+    "check_run": "runs.checks", "check_target": "runs.checks", "initial_shape": "initial", "region_mask": "initial",
     "evaluate": "evaluate",
 }
 __all__ = sorted(_PUBLIC)

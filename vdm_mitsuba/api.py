@@ -18,11 +18,11 @@ import numpy as np
 
 from .backend import check_device
 from .brush import Brush
-from .checks import check_run, check_target
 from .config import RunConfig, check_device_precision, read_toml, recorded_threads, resolve_config, run_options
 from .errors import InputError
 from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES
-from .jobs import SNAPSHOT_EVERY, Callback, RunFolder, run_job, run_threads, torch_threads
+from .runs.checks import check_run, check_target
+from .runs.folder import SNAPSHOT_EVERY, Callback, RunFolder, run_job, run_threads, torch_threads
 
 
 @dataclass(frozen=True)
@@ -124,7 +124,7 @@ def _read_once(config) -> tuple:
 
 def generate_from_config(config: RunConfig, outputs: RunFolder, guide: Guide | None = None,
                          callback: Callback | None = None, threads: int | None = None) -> Brush:
-    """``generate`` for a resolved config (vdm_mitsuba.recorded calls this), under torch's
+    """``generate`` for a resolved config (vdm_mitsuba.runs.recorded calls this), under torch's
     ``threads`` (``jobs.run_threads``: a resumed checkpoint's, else these, else torch's now)."""
     with torch_threads(run_threads(outputs, threads)):
         return _generate(config, outputs, guide, callback)
@@ -185,12 +185,12 @@ def _write_target(out: Path, target) -> Path:
 
 def fit_from_config(config: RunConfig, outputs: RunFolder, callback: Callback | None = None,
                     target=None, threads: int | None = None) -> Brush:
-    """``fit`` for a resolved config; ``target`` (a vdm_mitsuba.fitting.Target) given in memory,
+    """``fit`` for a resolved config; ``target`` (a vdm_mitsuba.fitting.targets.Target) given in memory,
     else read from config.fit.target.
 
     A mesh is read into brush space from its boundary ring (``fit.mesh_frame``, ``fit.up_axis``),
     then baked exactly from its UVs, or through a computed map of a sculpted plane, or else
-    optimised (``fit.method``, vdm_mitsuba.fitting.choose_route); the brush's config records the
+    optimised (``fit.method``, vdm_mitsuba.fitting.routes.choose_route); the brush's config records the
     route and up axis taken and ``brush.info`` holds ``method``, ``note`` (which route and why),
     ``frame`` (how a mesh's frame was read, one line), ``stretch`` (a bake's worst stretch),
     ``distance`` (mean, max; brush radii) and ``self_intersection`` (fraction of faces).
@@ -201,7 +201,9 @@ def fit_from_config(config: RunConfig, outputs: RunFolder, callback: Callback | 
 
 
 def _fit(config: RunConfig, outputs: RunFolder, callback: Callback | None, target) -> Brush:
-    from .fitting import FitLoss, choose_route, displaced_pixels, load_target
+    from .fitting.match import FitLoss
+    from .fitting.routes import choose_route
+    from .fitting.targets import displaced_pixels, load_target
     from .grid import grid_faces, vdm_to_vertices
     from .meshes import symmetric_surface_distance
     from .metrics import self_intersection_ratio

@@ -17,7 +17,7 @@ from .files import atomic_path, check_output_path, read_exr, write_exr
 from .vdm import check_vdm
 
 # What a run reports that its TOML keeps in [result]: the skipped (non-finite) steps, and torch's
-# thread count, which a run of the TOML uses again (vdm_mitsuba.jobs.torch_threads).
+# thread count, which a run of the TOML uses again (vdm_mitsuba.runs.folder.torch_threads).
 RESULT_KEYS = ("skipped_steps", "threads")
 
 

@@ -20,7 +20,7 @@ import tomli_w
 
 from .axes import PRESETS as AXES_PRESETS
 from .errors import InputError
-from .frame import MESH_FRAMES, UP_AXES
+from .fitting.frame import MESH_FRAMES, UP_AXES
 from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT, PRECISIONS
 from .vdm import MIN_RESOLUTION
 
@@ -202,7 +202,7 @@ class FitConfig:
 
     method: 'bake' (the mesh's UVs), 'parameterise' (a computed map), 'optimise', or 'auto' (the
     first of them the mesh allows); a finished run's config records the one it used, as it
-    records the up axis read from a mesh (vdm_mitsuba.frame).
+    records the up axis read from a mesh (vdm_mitsuba.fitting.frame).
     """
 
     target: str = ""

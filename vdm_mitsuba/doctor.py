@@ -119,7 +119,7 @@ def clip_model(item: str) -> Finding:
 
 
 def blender(item: str) -> Finding:
-    from .blender import find_blender_python
+    from .blender.library import find_blender_python
 
     try:
         python = find_blender_python()

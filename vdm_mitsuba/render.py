@@ -66,7 +66,7 @@ def vertex_normals(vertices: torch.Tensor, faces: torch.Tensor, transform: np.nd
     sum of its faces' cross products (v1 - v0) x (v2 - v0), first multiplied by ``transform``
     (3, 3) if given, then normalised. faces: (F, 3) int64, counter-clockwise seen from the side
     the normal is on."""
-    v0, v1, v2 = (vertices.index_select(0, faces[:, k]) for k in range(3))  # ordered backward (fitting.SurfaceMatch)
+    v0, v1, v2 = (vertices.index_select(0, faces[:, k]) for k in range(3))  # ordered backward (match.SurfaceMatch)
     cross = torch.linalg.cross(v1 - v0, v2 - v0)
     n = torch.zeros_like(vertices).index_add(0, faces.ravel(), cross.repeat_interleave(3, dim=0))
     if transform is not None:

@@ -19,7 +19,13 @@ import numpy as np
 import pytest
 import pyvista as pv
 
-from vdm_mitsuba.blender import CATALOGS_FILE, find_blender_python, read_catalogs, write_brush_script, write_library
+from vdm_mitsuba.blender.library import (
+    CATALOGS_FILE,
+    find_blender_python,
+    read_catalogs,
+    write_brush_script,
+    write_library,
+)
 from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.evaluate import shaded_renders
 from vdm_mitsuba.export import export_brush

@@ -2,8 +2,9 @@
 in brush space: OBJ with the exporter's defaults (Y up), PLY (Z up), a scaled and moved object,
 files without UVs, a round plane (tests/integration/blender_exports.py writes them all).
 
-Blender is found by tests/integration/test_blender.py's ``blender_python`` (vdm_mitsuba.blender.find_blender_python);
-without it these tests are skipped, unless VDM_REQUIRE_BLENDER=1 (CI), which makes them fail.
+Blender is found by tests/integration/test_blender.py's ``blender_python``
+(vdm_mitsuba.blender.library.find_blender_python); without it these tests are skipped, unless
+VDM_REQUIRE_BLENDER=1 (CI), which makes them fail.
 """
 import subprocess
 from pathlib import Path

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from test_blender import blender_python
 
+from vdm_mitsuba.blender.extension import build_extension, default_executable, panel_options
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.export import export_brush
-from vdm_mitsuba.extension import build_extension, default_executable, panel_options
 from vdm_mitsuba.files import read_exr, write_exr
 from vdm_mitsuba.guidance.defaults import DEFAULT_MODEL, NEGATIVE_PROMPT
 from vdm_mitsuba.initial import load_mask, spike_vdm
@@ -62,7 +62,7 @@ def test_zip_holds_the_add_on_and_the_brush_settings(tmp_path):
     assert main(["blender-extension", "--out", str(tmp_path / "x.zip")]) == 0
     with zipfile.ZipFile(tmp_path / "x.zip") as archive:
         manifest = archive.read("blender_manifest.toml").decode()
-        assert archive.read("blender_assets.py") == (ROOT / "vdm_mitsuba" / "blender_assets.py").read_bytes()
+        assert archive.read("blender_assets.py") == (ROOT / "vdm_mitsuba" / "blender" / "assets.py").read_bytes()
         built = json.loads(archive.read("built.json"))
         assert built["executable"] == str(default_executable()) and built["options"] == panel_options()
         assert "__init__.py" in archive.namelist()

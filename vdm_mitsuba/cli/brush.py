@@ -119,7 +119,7 @@ def run_stamp(args) -> int:
 
 
 def run_blender_brush(args) -> int:
-    from ..blender import write_brush_script
+    from ..blender.library import write_brush_script
 
     write_brush_script(args.brush, check_output_path(args.out), args.name)
     print(f"wrote {args.out}: in Blender, select a mesh, open it in the Text Editor and Run Script")
@@ -127,7 +127,7 @@ def run_blender_brush(args) -> int:
 
 
 def run_blender_library(args) -> int:
-    from ..blender import write_library
+    from ..blender.library import write_library
 
     library = write_library(args.brushes, args.out, args.catalog, args.resolution, args.in_axes)
     replaced = f" (replaced {', '.join(map(repr, library.replaced))})" if library.replaced else ""

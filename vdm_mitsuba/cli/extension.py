@@ -20,7 +20,7 @@ def add_extension_commands(commands) -> None:
 
 
 def run_blender_extension(args) -> int:
-    from ..extension import build_extension
+    from ..blender.extension import build_extension
 
     out = build_extension(args.out, args.executable)
     print(f"wrote {out}: in Blender drag it into the window, or Preferences > Get Extensions > Install from Disk")

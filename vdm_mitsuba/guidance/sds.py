@@ -148,7 +148,7 @@ class CSD(ScoreDistillation):
 
 
 def check_inputs(name: str, prompt: str, cfg_scale: float = 100.0, negative_prompt: str = NEGATIVE_PROMPT) -> None:
-    """The checks of ``make_guidance`` that need no model (vdm_mitsuba.checks.check_run makes them
+    """The checks of ``make_guidance`` that need no model (vdm_mitsuba.runs.checks.check_run makes them
     before any run): the guidance name, the scale, the prompt and its weighting syntax. Each error
     names the API keyword (the CLI names the flag)."""
     if name not in GUIDANCE_NAMES:

@@ -4,7 +4,7 @@ import gradio as gr
 
 from ..clip import DEFAULT_CLIP
 from ..errors import InputError
-from ..jobs import DONE
+from ..runs.folder import DONE
 from ..shape import ShapeRequest, parse_strokes
 from . import tabs
 from .service import MaskRequest, StudioService

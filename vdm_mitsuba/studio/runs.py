@@ -1,6 +1,6 @@
 """Runs of the studio: one folder per run under OUT/runs, one worker that runs them in order.
 
-runs/ID/ is a run folder (vdm_mitsuba.jobs.RunFolder) for ``--out runs/ID/brush.exr``: brush.exr,
+runs/ID/ is a run folder (vdm_mitsuba.runs.folder.RunFolder) for ``--out runs/ID/brush.exr``: brush.exr,
 brush.toml, brush_snapshots/, brush.checkpoint.npz, the preview brush.png and the status
 brush.status.json (state, iteration, total), written by ``recorded_run`` as a batch writes its
 brushes; beside them the request, run.json (command, title, output options), the run's config
@@ -26,8 +26,8 @@ from .. import api
 from ..config import RunConfig
 from ..errors import InputError, Interrupted
 from ..files import atomic_path
-from ..jobs import DONE, ENDED, FAILED, INTERRUPTED, QUEUED, RUNNING, RunFolder, slug
-from ..recorded import recorded_run
+from ..runs.folder import DONE, ENDED, FAILED, INTERRUPTED, QUEUED, RUNNING, RunFolder, slug
+from ..runs.recorded import recorded_run
 
 REQUEST = ("id", "command", "snapshot_every", "half", "title", "route")  # what run.json holds
 

@@ -15,14 +15,14 @@ import numpy as np
 
 from .. import api
 from ..brush import Brush
-from ..checks import check_run
 from ..clip import DEFAULT_CLIP
 from ..config import resolve_config
 from ..errors import InputError
 from ..export import RESOLUTIONS
 from ..files import atomic_path, write_exr, write_png
 from ..initial import initial_shape, region_mask
-from ..jobs import DONE, INTERRUPTED, QUEUED, RUNNING, slug
+from ..runs.checks import check_run
+from ..runs.folder import DONE, INTERRUPTED, QUEUED, RUNNING, slug
 from ..shape import CANVAS, ShapeRequest, painted_region, strokes_height
 from .runs import Run, RunQueue
 from .views import write_view
@@ -122,7 +122,7 @@ class StudioService:
         size Blender's VDM Brush Baker does not write is resampled to one, as the 3D-Coat export is."""
         import zipfile
 
-        from ..blender import write_library
+        from ..blender.library import write_library
 
         run, exr = self.finished(run_id), self.named(run_id)
         self.named(run_id, ".toml")  # beside the EXR: the library names a generated brush by its prompt

@@ -10,13 +10,13 @@ import numpy as np
 
 from ..api import SNAPSHOT_EVERY
 from ..brush import Brush
-from ..checks import check_target
 from ..config import run_options
 from ..errors import InputError
 from ..guidance.prompts import check_guidance_prompt, weighted_fragments
 from ..initial import load_initial_vdm, region_mask
-from ..jobs import QUEUED, RUNNING
 from ..meshes import MESH_SUFFIXES
+from ..runs.checks import check_target
+from ..runs.folder import QUEUED, RUNNING
 from ..shape import CANVAS, MAX_STRENGTH, ShapeRequest
 from .canvas import shape_canvas
 from .service import StudioService, evaluation_table
@@ -24,7 +24,7 @@ from .views import BACKGROUND, write_view
 
 PREVIEW_RESOLUTION = 128  # VDM pixels per side of the 3D view that follows the strokes
 SHAPE_FIELDS = ("init", "init_axes", "mask", "mask_ratio")  # grid options the shape and mask panels set
-# The output options beside the run options (vdm_mitsuba.jobs.RunFolder checks them): label, limits.
+# The output options beside the run options (vdm_mitsuba.runs.folder.RunFolder checks them): label, limits.
 OUTPUT_FIELDS = {"snapshot_every": ("Snapshot every (iterations)", (0, None)), "half": ("Half-float EXR", (None, None))}
 LABELS = {**{option.keyword: option.label for command in ("generate", "fit") for option in run_options(command)},
           **{keyword: label for keyword, (label, _) in OUTPUT_FIELDS.items()}}

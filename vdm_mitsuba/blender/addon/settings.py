@@ -21,7 +21,7 @@ GENERATE_FLAGS = {**{option["keyword"]: option["flag"] for option in (BUILT or {
 
 
 def run_option_property(option: dict, update=None):
-    """A Blender property of a run option as built.json describes it (vdm_mitsuba.extension.panel_options)."""
+    """A Blender property of a run option as built.json describes it (vdm_mitsuba.blender.extension.panel_options)."""
     common = {"name": option["label"], "description": f"{option['help']} ({option['flag']})",
               "default": option["default"]}
     if option["choices"]:

@@ -1,7 +1,8 @@
 """``blender-extension``: the Blender 4.3+ extension zip (an add-on) built from this package.
 
-The zip holds ``blender_manifest.toml``, the add-on's modules (``vdm_mitsuba/blender_extension/``),
-``blender_assets.py`` (the brush settings that ``blender-brush`` and ``blender-library`` use, so
+The zip holds ``blender_manifest.toml``, the add-on's modules (``vdm_mitsuba/blender/addon/``),
+``blender/assets.py`` as ``blender_assets.py`` (the brush settings that ``blender-brush`` and
+``blender-library`` use, so
 Blender's brushes have one definition) and ``built.json``, which records the absolute path of the
 ``vdm-mitsuba`` executable that built it (the default of the add-on's preference) and the
 generate options its panel offers, as the run options' table has them (``panel_options``). The add-on
@@ -14,12 +15,13 @@ import sys
 import zipfile
 from pathlib import Path
 
-from . import __version__, blender_assets
-from .config import run_options
-from .errors import InputError
-from .files import atomic_path, check_output_path
+from .. import __version__
+from ..config import run_options
+from ..errors import InputError
+from ..files import atomic_path, check_output_path
+from . import assets
 
-SOURCE = Path(__file__).with_name("blender_extension")
+SOURCE = Path(__file__).with_name("addon")
 ID = "vdm_mitsuba"  # the add-on's package name in Blender: bl_ext.<repository>.vdm_mitsuba
 MANIFEST = f'''\
 schema_version = "1.0.0"
@@ -75,7 +77,7 @@ def build_extension(out, executable=None) -> Path:
         archive.writestr("blender_manifest.toml", MANIFEST)
         archive.writestr("built.json", json.dumps({"executable": str(executable), "version": __version__,
                                                    "options": panel_options()}, indent=1))
-        archive.write(blender_assets.__file__, "blender_assets.py")
+        archive.write(assets.__file__, "blender_assets.py")
         for module in sorted(SOURCE.glob("*.py")):
             archive.write(module, module.name)
     return out

@@ -1,5 +1,6 @@
 """What the add-on reads from and adds to the open file: the sculpt as a mesh file, a vertex
-group as a region mask, and brushes (blender_assets.py's settings, packed, marked as assets).
+group as a region mask, and brushes (blender/assets.py's settings, shipped as blender_assets.py,
+packed, marked as assets).
 
 Facts this relies on (bpy 5.0.1): Blender's PLY exporter applies the object's modifiers and
 transform (``apply_modifiers``, world coordinates) and writes UVs as ``s t``, Z up with

@@ -6,8 +6,8 @@ studio, the Blender extension) refuses the same inputs with the same message.
 """
 from pathlib import Path
 
-from .config import FitConfig, RunConfig
-from .errors import InputError
+from ..config import FitConfig, RunConfig
+from ..errors import InputError
 
 COMMANDS = ("generate", "fit")
 
@@ -17,7 +17,7 @@ def check_run(command: str, config: RunConfig):
     config's sections (each field is checked where it is built), the guidance's prompt, CFG scale
     and negative prompt (no model needed), and the files it reads (init, mask, fit's target).
     Returns fit's target as read (``check_target``), so the fit need not read it again; else None."""
-    from .initial import initial_vdm, load_mask
+    from ..initial import initial_vdm, load_mask
 
     if command not in COMMANDS:
         raise InputError(f"command {command!r}: expected generate or fit")
@@ -28,7 +28,7 @@ def check_run(command: str, config: RunConfig):
         raise InputError(f"{command}: expected a config with a [{section}] section")
     target = None
     if command == "generate":
-        from .guidance import check_inputs
+        from ..guidance import check_inputs
 
         g = config.guidance
         check_inputs(g.name, g.prompt, g.cfg_scale, g.negative_prompt)
@@ -43,11 +43,11 @@ def check_run(command: str, config: RunConfig):
 
 
 def check_target(target, fit: FitConfig | None = None):
-    """The target of a fit as fit reads it (a vdm_mitsuba.fitting.Target: vertices (V, 3), faces
+    """The target of a fit as fit reads it (a vdm_mitsuba.fitting.targets.Target: vertices (V, 3), faces
     (F, 3), displaced-vertex flags (V,) in brush space, and how a mesh's frame was read): a path
     (.exr VDM, .ply / .obj sculpted plane, its frame read as ``fit`` says), an (H, W, 3) VDM array
     or a (vertices, faces) pair; or raises the InputError fit would."""
-    from .fitting import DEFAULT_FIT, load_target, target_from_arrays
+    from ..fitting.targets import DEFAULT_FIT, load_target, target_from_arrays
 
     fit = DEFAULT_FIT if fit is None else fit
     return load_target(target, fit) if isinstance(target, (str, Path)) else target_from_arrays(target, "target", fit)

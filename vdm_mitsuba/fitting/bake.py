@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .vdm import pixel_positions
+from ..errors import InputError
+from ..vdm import pixel_positions
 
 # Pixels: a centre this close outside a triangle still counts as on it, so float32 UVs of
 # vertices that sit exactly on pixel centres (the grid's own UVs) cover those centres.

@@ -8,7 +8,7 @@ Blender 4.3 and later brushes are assets, so the new brush is marked as an asset
 file and activated through the asset system.
 
 The library: one brush asset per EXR with the same settings (one definition, in
-blender_assets.py, which runs inside Blender), the image that ``export`` writes packed into the
+assets.py, which runs inside Blender), the image that ``export`` writes packed into the
 file, a thumbnail from our shaded render, a description and a catalog. An artist registers the
 folder in Preferences > File Paths > Asset Libraries and picks the brushes from the sculpt-mode
 brush shelf. tests/integration/test_blender.py checks both in real Blender 5.0.1 by sculpting with them.
@@ -27,9 +27,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import blender_assets
-from .errors import InputError
-from .files import atomic_path, check_output_path, read_exr
+from ..errors import InputError
+from ..files import atomic_path, check_output_path, read_exr
+from . import assets
 
 TEMPLATE = '''\
 # Made by vdm-mitsuba blender-brush: creates the VDM sculpt brush {name!r} from
@@ -65,7 +65,7 @@ def brush_script(exr, name: str | None = None) -> str:
     """The script's text for brush EXR ``exr`` (referenced by absolute path), named ``name`` or the file's stem."""
     exr = Path(exr).resolve()
     return TEMPLATE.format(exr=str(exr), name=name or exr.stem,
-                           make_vdm_brush=inspect.getsource(blender_assets.make_vdm_brush).rstrip())
+                           make_vdm_brush=inspect.getsource(assets.make_vdm_brush).rstrip())
 
 
 def write_brush_script(exr, out, name: str | None = None) -> Path:
@@ -116,7 +116,7 @@ def find_blender_python() -> str:
         if not Path(named).is_file():
             raise InputError(f"VDM_BLENDER_PYTHON={named}: no such file (run: bash scripts/setup_blender.sh)")
         return named
-    for root in (Path(__file__).resolve().parents[1], Path.cwd()):
+    for root in (Path(__file__).resolve().parents[2], Path.cwd()):
         python = root / ".venv-blender" / "bin" / "python"
         if python.is_file():
             return str(python)
@@ -179,8 +179,8 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
     'Text2VDM/horns') or ``default_catalog``. A brush already in the file with the same name is
     replaced.
     """
-    from .evaluate import brush_prompt, shaded_renders
-    from .export import export_brush
+    from ..evaluate import brush_prompt, shaded_renders
+    from ..export import export_brush
 
     out = check_output_path(out)
     if out.suffix != ".blend":
@@ -213,9 +213,9 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
         with atomic_path(out) as tmp:
             spec = {"library": str(out) if out.is_file() else None, "save": str(tmp), "brushes": entries}
             (work / "spec.json").write_text(json.dumps(spec))
-            done = subprocess.run([python, "-P", blender_assets.__file__, str(work / "spec.json")],
+            done = subprocess.run([python, "-P", assets.__file__, str(work / "spec.json")],
                                   capture_output=True, text=True)
-            printed = done.stdout.strip().splitlines()  # blender_assets.py's report is its last line
+            printed = done.stdout.strip().splitlines()  # assets.py's report is its last line
             report = json.loads(printed[-1]) if done.returncode in (0, 2) and printed else {}
             if "error" in report:
                 raise InputError(f"{out}: {report['error']}")

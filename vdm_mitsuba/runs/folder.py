@@ -5,7 +5,7 @@ it runs it can write snapshots (OUT_snapshots/iter_NNNNNN.exr and .png) and keep
 (OUT.checkpoint.npz, or the one given) at each snapshot and whenever it stops early: Ctrl-C or
 SIGTERM finish the current iteration, save the checkpoint and raise ``Interrupted``; resuming
 continues from it to the same result as an uninterrupted run. A recorded run
-(vdm_mitsuba.recorded) also keeps OUT.status.json (state, iteration, total, pid) and a preview
+(vdm_mitsuba.runs.recorded) also keeps OUT.status.json (state, iteration, total, pid) and a preview
 OUT.png; ``RunFolder`` names them all.
 """
 import contextlib
@@ -23,15 +23,15 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-from .brush import Brush
-from .config import RunConfig
-from .errors import InputError, Interrupted
-from .files import atomic_path, check_output_path, write_exr, write_png
-from .grid import grid_faces, vdm_to_vertices
-from .initial import initial_vdm, load_mask
-from .laplacian import mesh_laplacian
-from .loop import Level, Optimisation, Schedule, coarse_to_fine
-from .vdm import resample
+from ..brush import Brush
+from ..config import RunConfig
+from ..errors import InputError, Interrupted
+from ..files import atomic_path, check_output_path, write_exr, write_png
+from ..grid import grid_faces, vdm_to_vertices
+from ..initial import initial_vdm, load_mask
+from ..laplacian import mesh_laplacian
+from ..loop import Level, Optimisation, Schedule, coarse_to_fine
+from ..vdm import resample
 
 # callback(iteration, loss, brush so far) -> False to stop the run (its checkpoint saved)
 Callback = Callable[[int, float, Brush], object]
@@ -154,7 +154,7 @@ def build_optimisation(config: RunConfig, loss_term) -> Schedule:
         laplacian = mesh_laplacian(optim.laplacian, rest, grid_faces(level.resolution))
         term = loss_term
         if optim.laplacian_reg > 0:  # the regularised baseline (paper's comparisons), off by default
-            from .regularize import LaplacianRegularization
+            from ..regularize import LaplacianRegularization
 
             term = LaplacianRegularization(loss_term, laplacian, rest, optim.laplacian_reg)
         mask = load_mask(grid.mask, level.resolution) if grid.mask else None

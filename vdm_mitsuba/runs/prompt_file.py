@@ -8,15 +8,15 @@ Overrides are ``keyword=value`` pairs with the keywords of ``vm.generate`` (shel
 spaces), each value read by its run option (``RunOption.parse``). Relative ``init`` and
 ``mask`` paths are read from the prompt file's folder. The model, device and precision are the
 batch's (one loaded model serves every prompt). An empty line or a repeated one is refused.
-Each entry is named by a slug of its prompt (vdm_mitsuba.jobs.slug), made unique.
+Each entry is named by a slug of its prompt (vdm_mitsuba.runs.folder.slug), made unique.
 """
 import shlex
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .config import run_options
-from .errors import InputError
-from .jobs import slug
+from ..config import run_options
+from ..errors import InputError
+from .folder import slug
 
 PATH_KEYWORDS = ("init", "mask")  # overrides naming files (read from the prompt file's folder)
 SHARED_KEYWORDS = ("model", "device", "precision")  # one loaded model per batch: not per line

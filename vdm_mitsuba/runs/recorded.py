@@ -10,10 +10,10 @@ OUT.status.json goes ``running`` (iteration, total, pid at each iteration) -> ``
 TOML, preview OUT.png written), or ``interrupted`` (its checkpoint saved) or ``failed`` with the
 error's line; the exception is raised on.
 """
-from .brush import Brush
-from .config import RunConfig
-from .errors import Interrupted
-from .jobs import DONE, FAILED, INTERRUPTED, RUNNING, Callback, RunFolder
+from ..brush import Brush
+from ..config import RunConfig
+from ..errors import Interrupted
+from .folder import DONE, FAILED, INTERRUPTED, RUNNING, Callback, RunFolder
 
 
 def recorded_run(command: str, config: RunConfig, folder: RunFolder, guide=None,
@@ -23,7 +23,7 @@ def recorded_run(command: str, config: RunConfig, folder: RunFolder, guide=None,
     (None: loaded for this run). ``callback`` as for ``vm.generate``; ``threads``: torch's thread
     count (None: a resumed checkpoint's, else torch's now; either is recorded in the brush's
     TOML). Returns the brush; for a fit, the status's message says how far it lies from the target."""
-    from .api import fit_from_config, generate_from_config
+    from ..api import fit_from_config, generate_from_config
     from .checks import check_run
 
     target = check_run(command, config)  # fit's, read once

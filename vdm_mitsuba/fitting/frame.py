@@ -18,12 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 
 # Blender's exporters' names (NEGATIVE_Y for -Y: a flag's value cannot start with a dash)
 UP_AXES = ("auto", "X", "Y", "Z", "NEGATIVE_X", "NEGATIVE_Y", "NEGATIVE_Z")
 MESH_FRAMES = ("auto", "brush")
-FLAT = 1e-3  # radii: a ring vertex this far off the ring's plane is displaced (fitting.DISPLACED)
+FLAT = 1e-3  # radii: a ring vertex this far off the ring's plane is displaced (fitting.targets.DISPLACED)
 # A Z-up mesh centred on the origin whose ring spans this share of the unit square is taken as
 # brush space already and used as it is: a grid at VDM pixel centres (vdm_to_vertices) spans
 # 1 - 1/R of it, and the result stays bit for bit what it was before frames were read.
@@ -80,7 +80,7 @@ class Frame:
 
 def border_vertices(faces: np.ndarray) -> np.ndarray:
     """Indices of the vertices on an edge that only one triangle has (the mesh's boundary)."""
-    from .meshes import triangle_edges
+    from ..meshes import triangle_edges
 
     edges = np.sort(triangle_edges(faces), axis=1)
     unique, count = np.unique(edges, axis=0, return_counts=True)
@@ -94,7 +94,7 @@ def read_frame(name: str, vertices: np.ndarray, faces: np.ndarray, up_axis: str 
     a displaced border (not flat)."""
     import igl
 
-    from .meshes import weld
+    from ..meshes import weld
 
     welded, welded_faces, _ = weld(vertices, faces)
     loops = igl.boundary_loop_all(welded_faces)
