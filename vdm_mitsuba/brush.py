@@ -13,7 +13,9 @@ import numpy as np
 from . import axes as axis_presets
 from .config import RunConfig
 from .errors import InputError
+from .evaluate import SIZE, VIEWS
 from .files import atomic_path, check_output_path, read_exr, write_exr
+from .preview import check_counts
 from .vdm import check_vdm
 
 # What a run reports that its TOML keeps in [result]: the skipped (non-finite) steps, and torch's
@@ -101,7 +103,7 @@ class Brush:
         from .files import write_png
         from .preview import contact_sheet, shaded_views, write_gif
 
-        _check_counts(views=views, columns=columns, size=size, frames=frames)
+        check_counts(views=views, columns=columns, size=size, frames=frames)
         _check_suffix(path, ".png", "a PNG file name")
         _check_suffix(turntable, ".gif", "a GIF file name")
         vertices, faces = self.mesh()
@@ -173,7 +175,7 @@ class Brush:
         return export_vdm(self.vdm, out, resolution, half, axes, flip_x, flip_y, fade_width, ply, obj,
                           name=str(self.path or "brush"))
 
-    def evaluate(self, prompt: str | None = None, clip=None, views: int = 12, size: int = 224,
+    def evaluate(self, prompt: str | None = None, clip=None, views: int = VIEWS, size: int = SIZE,
                  device: str = "cpu") -> dict:
         """The ``eval`` figures: self-intersection, flipped faces, ranges, border and, when ``clip``
         is given (a CLIP hub id or folder, or a loaded vdm_mitsuba.clip.Clip) and there is a prompt
@@ -190,12 +192,6 @@ class Brush:
         if clip is not None and prompt is not None:
             clip.check_text(clip_text(prompt))
         return evaluate_vdm(self.vdm, prompt, clip, views, size, note="no clip given")
-
-
-def _check_counts(**counts) -> None:
-    for name, value in counts.items():
-        if not (isinstance(value, int) and value >= 1):
-            raise InputError(f"{name} = {value!r}: expected a positive integer", name)
 
 
 def _check_suffix(path, suffixes, what: str) -> None:

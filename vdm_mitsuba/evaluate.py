@@ -96,13 +96,13 @@ def evaluate(brushes, prompts=None, clip: str | None = None, views: int = VIEWS,
     Returns {"clip_model", "views", "size", "brushes": rows}; every brush is read and every
     prompt checked before any is scored.
     """
-    from .brush import _check_counts
     from .files import read_exr
+    from .preview import check_counts
 
     brushes = [Path(path) for path in brushes]
     if out is not None:
         report_paths(out)
-    _check_counts(views=views, size=size)
+    check_counts(views=views, size=size)
     prompts = [prompts] if isinstance(prompts, str) else list(prompts or [])
     if len(prompts) not in (0, 1, len(brushes)):
         raise InputError(f"prompt: given {len(prompts)} times for {len(brushes)} brush(es): "

@@ -13,7 +13,16 @@ import os
 
 import numpy as np
 
+from .errors import InputError
 from .files import atomic_path
+
+
+def check_counts(**counts) -> None:
+    """A one-line InputError naming the first of ``counts`` (views, columns, size, frames of
+    renders: keyword=value) that is not a positive integer."""
+    for name, value in counts.items():
+        if not (isinstance(value, int) and value >= 1):
+            raise InputError(f"{name} = {value!r}: expected a positive integer", name)
 
 
 def _use_egl_without_display():
