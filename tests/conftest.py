@@ -16,10 +16,12 @@ REPO = Path(__file__).resolve().parents[1]
 REVISION = "1" * 40  # the commit a test cache's refs/main names
 
 
-@pytest.fixture
+@pytest.fixture(autouse=True)
 def one_thread():
-    """Tiny models are far too small to share out: with two threads on a busy 2-core machine,
-    OpenMP's spinning made one tiny UNet pass 300x slower (1.7 s against 6 ms)."""
+    """Every test's runs are far too small to share out: with two threads on a busy 2-core machine,
+    OpenMP's spinning made one tiny UNet pass 300x slower (1.7 s against 6 ms), and a 32 px fit's
+    200 iterations 59 s against 17 s. Runs record the count they ran with (runs.folder.torch_threads),
+    so a TOML still reproduces its brush; a test of other counts sets them itself."""
     import torch
 
     threads = torch.get_num_threads()

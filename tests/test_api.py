@@ -13,7 +13,6 @@ from vdm_mitsuba.initial import spike_vdm
 from vdm_mitsuba.stamp import VIEWS, Dab, builtin_mesh, stamp
 
 SMALL = {"resolution": 16, "render_res": 32, "views": 2}
-pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")

@@ -4,13 +4,11 @@ import re
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from vdm_mitsuba.files import read_exr
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "api.md"
 SMALL = "dict(resolution=16, render_res=32, views=1, iterations=3)"
-pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def examples() -> list[str]:

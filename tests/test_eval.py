@@ -16,7 +16,6 @@ REPO = Path(__file__).resolve().parents[1]
 SMALL = ["--resolution", "16", "--render-res", "32", "--views", "2", "--quiet"]
 
 
-pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")

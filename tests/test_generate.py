@@ -15,7 +15,6 @@ from vdm_mitsuba.files import read_exr
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = ["--resolution", "16", "--render-res", "64", "--views", "2"]
-pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def generate(tmp_path, tiny_model, *extra, out="brush.exr", prompt=("A horn++ of a deer",)):

@@ -26,7 +26,7 @@ def load_script(name):
     return module
 
 
-def test_gpu_check_runs_on_the_cpu_path_and_prints_its_figures(one_thread):
+def test_gpu_check_runs_on_the_cpu_path_and_prints_its_figures():
     result = subprocess.run([sys.executable, str(REPO / "scripts" / "gpu_check.py"), "--device", "cpu", "--grid", "16",
                              "--render-res", "16", "--fit-resolution", "16", "--fit-iterations", "2",
                              "--tiny-iterations", "1", "--sd21-iterations", "0"],

@@ -33,7 +33,6 @@ REPO = Path(__file__).resolve().parents[1]
 SEED = 7
 
 
-pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")

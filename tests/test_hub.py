@@ -187,7 +187,7 @@ def test_other_models_are_used_unchecked(paper_cache, tiny_model, capsys, monkey
     assert load(DEFAULT_MODEL, capsys) == [f"--model {DEFAULT_MODEL}: {UNCHECKED}"]
 
 
-def test_the_weights_line_is_said_once_as_the_run_starts(tiny_model, tmp_path, capsys, one_thread):
+def test_the_weights_line_is_said_once_as_the_run_starts(tiny_model, tmp_path, capsys):
     from vdm_mitsuba.cli import main
 
     assert main(["generate", "a horn", "--model", str(tiny_model), "--out", str(tmp_path / "h.exr"), "--quiet",

@@ -55,7 +55,7 @@ def test_a_brush_made_under_one_thread_is_remade_by_its_toml_under_two(tmp_path,
     assert RunConfig.load(tmp_path / "again.toml") == RunConfig.load(tmp_path / "one.toml")
 
 
-def test_a_recorded_run_ends_done_with_its_preview(tmp_path, tiny_model, one_thread):
+def test_a_recorded_run_ends_done_with_its_preview(tmp_path, tiny_model):
     from vdm_mitsuba.config import resolve_config
     from vdm_mitsuba.runs.recorded import recorded_run
 

@@ -14,7 +14,6 @@ from vdm_mitsuba.runs.folder import DONE, FAILED, INTERRUPTED, QUEUED, RUNNING
 from vdm_mitsuba.studio.runs import RunQueue
 
 SMALL = {"resolution": 16, "render_res": 32, "views": 1}
-pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def submit(runs: RunQueue, prompt: str, model, snapshot_every=0, **options):

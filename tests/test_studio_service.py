@@ -24,7 +24,6 @@ from vdm_mitsuba.studio.tabs import field_limits
 from vdm_mitsuba.studio.timer import Board, tick
 
 SMALL = {"resolution": 16, "render_res": 32, "views": 1}
-pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def settings(model, **options) -> dict:

@@ -24,7 +24,6 @@ SMALL = ["--resolution", "16", "--render-res", "32", "--views", "2", "--view-siz
 PROMPTS = "A brick wall surface with neat brick\nA horn of a deer (d)\nA human ear (f)\n"
 
 
-pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def test_the_default_list_is_the_papers_forty_with_their_base_meshes():

@@ -25,7 +25,6 @@ SUITE = REPO / "scenes" / "suite"
 SMALL = {"resolution": 16, "render_res": 32, "views": 2}
 SMALL_FLAGS = ["--resolution", "16", "--render-res", "32", "--views", "2", "--quiet"]
 
-pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def assert_like_generate(tmp_path, exr: Path) -> None:

@@ -147,7 +147,7 @@ def test_brush_from_sculpt_sculpts_as_stamp_does(extension, tmp_path):
     assert difference <= 1e-5
 
 
-def test_brush_from_text_starts_from_the_sculpt_inside_its_mask(extension, tmp_path, one_thread):
+def test_brush_from_text_starts_from_the_sculpt_inside_its_mask(extension, tmp_path):
     text = extension["report"]["text"]
     assert text["result"] == ["FINISHED"] and text["new_brushes"] == ["A horn++ of a deer"]
     assert text["active"] == "A horn++ of a deer" and text["mode"] == "SCULPT"

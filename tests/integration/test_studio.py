@@ -30,7 +30,6 @@ SHOTS = Path(os.environ.get("VDM_STUDIO_SCREENSHOTS", Path(tempfile.gettempdir()
 SMALL = {"resolution": 16, "render_res": 32, "views": 1}
 CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
                   "--disable-sync", "--no-first-run"]
-pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 class Server:
