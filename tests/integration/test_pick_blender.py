@@ -1,0 +1,107 @@
+"""``pick`` on hosts that real Blender 5.0.1 made, sculpted and exported (blender_hosts.py, one
+Blender process for the module): an icosphere cap of radius 3 and an open tube of radius 2 (in
+brush radii), each dabbed once by Blender's VDM draw brush with a known, asymmetric VDM that
+overhangs, at the top and off-axis, in top view; the same sculpts re-tessellated by a Decimate
+modifier; written by Blender's exporters with their defaults (PLY Z up, OBJ Y up). In every
+case the truth is the VDM that was dabbed. Skipped without Blender, failed instead under
+VDM_REQUIRE_BLENDER=1.
+"""
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from shapes import leaning_bump
+from test_blender import blender_python
+
+from vdm_mitsuba.blender.library import write_brush_script
+from vdm_mitsuba.files import write_exr
+from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
+from vdm_mitsuba.meshes import symmetric_surface_distance
+from vdm_mitsuba.stamp import Dab, stamp
+from vdm_mitsuba.vdm import pixel_positions, sample
+
+RESOLUTION = 128  # of the picked brushes
+CLEARLY_DISPLACED = 1e-3  # radii: the truth's pixels whose distance is measured
+# the hosts: the cap of an icosphere of radius 3 down to z = 0.5, 17,286 vertices (edges 0.06
+# radii); an open tube of radius 2 along Y, 192 x 122 vertices (edges 0.065 x 0.066)
+HOSTS = {"sphere": {"kind": "sphere", "radius": 3, "subdivisions": 7, "lowest": 0.5},
+         "cylinder": {"kind": "cylinder", "radius": 2, "segments": 192, "length": 8, "rings": 120}}
+DOWN = np.radians(20)  # the off-axis dab on the sphere: 20 degrees from the pole
+AROUND = 0.6  # and on the tube: 34 degrees around it from the top
+SCULPTS = {
+    "sphere_pole": ("sphere", (0.0, 0.0, 3.0), 0.5),
+    "sphere_off": ("sphere", tuple(3 * np.array([np.sin(DOWN) * np.cos(0.5), np.sin(DOWN) * np.sin(0.5),
+                                                 np.cos(DOWN)])), None),
+    "cylinder_top": ("cylinder", (0.0, 0.3, 2.0), 0.5),
+    "cylinder_off": ("cylinder", (2 * np.sin(AROUND), -0.2, 2 * np.cos(AROUND)), None),
+}
+
+
+def dabbed_vdm() -> np.ndarray:
+    """(256, 256, 3) the VDM Blender dabs: a bump 0.5 radii high leaning 0.6 towards +X (its far
+    side overhangs) and sheared along Y by 0.2 x (so a mirror in either axis shows)."""
+    return leaning_bump(256, lean=0.6, twist=0.2, height=0.5)
+
+
+@pytest.fixture(scope="module")
+def hosts(tmp_path_factory):
+    python = blender_python()
+    tmp = tmp_path_factory.mktemp("hosts")
+    write_exr(tmp / "dabbed.exr", dabbed_vdm())
+    write_brush_script(tmp / "dabbed.exr", tmp / "make_brush.py")
+    spec = {"out": str(tmp), "script": str(tmp / "make_brush.py"), "hosts": HOSTS,
+            "sculpts": [{"name": name, "host": host, "location": list(location), "radius": 1.0, "decimate": ratio}
+                        for name, (host, location, ratio) in SCULPTS.items()]}
+    (tmp / "spec.json").write_text(json.dumps(spec))
+    done = subprocess.run([python, str(Path(__file__).with_name("blender_hosts.py")), str(tmp / "spec.json")],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return {"tmp": tmp, "report": json.loads(done.stdout.strip().splitlines()[-1])}
+
+
+def truth(resolution: int = RESOLUTION) -> np.ndarray:
+    """The dabbed VDM at the pixel centres of a brush of ``resolution``, as Blender sampled it."""
+    return sample(dabbed_vdm(), pixel_positions(resolution))
+
+
+def distance(vdm: np.ndarray, reference: np.ndarray) -> dict:
+    """Symmetric surface distance (radii) of the displaced planes over the reference's clearly displaced pixels."""
+    faces = grid_faces(len(reference))
+    region = np.linalg.norm(reference, axis=-1).ravel() > CLEARLY_DISPLACED
+    return symmetric_surface_distance((vdm_to_vertices(vdm), faces), (vdm_to_vertices(reference), faces),
+                                      region, region)
+
+
+def rest_and_sculpt(hosts, name: str) -> tuple:
+    """(V, 3) rest vertices, (F, 3) triangles and (V, 3) sculpted vertices in Blender's order and axes."""
+    host = SCULPTS[name][0]
+    tmp = hosts["tmp"]
+    return (np.load(tmp / f"{host}_rest.npy"), np.load(tmp / f"{host}_faces.npy"),
+            np.load(tmp / f"{name}_sculpted.npy"))
+
+
+def exact_inverse(hosts, name: str, resolution: int = RESOLUTION) -> np.ndarray:
+    """The floor of a bake with the host known (SPEC section 7): at the projection of each rest
+    vertex B onto the brush plane, (S - B).(X, Y, n) / r for its sculpted S, linear between the
+    projections (their Delaunay triangulation), zero outside."""
+    from scipy.interpolate import LinearNDInterpolator
+
+    rest, faces, sculpted = rest_and_sculpt(hosts, name)
+    location = np.array(SCULPTS[name][1])
+    _, (frame,) = stamp(rest, faces, dabbed_vdm(), [Dab(tuple(location), 1.0)])
+    near = np.linalg.norm(rest - location, axis=1) < 1.3  # the ring at rest and a little beyond
+    offsets = (rest[near] - location).astype(np.float64)
+    values = (sculpted[near] - rest[near]).astype(np.float64) @ frame.T
+    return LinearNDInterpolator(offsets @ frame[:2].T, values, fill_value=0)(pixel_positions(resolution))
+
+
+def test_blender_dabbed_what_stamp_dabs(hosts):
+    """The truth is the dabbed VDM: Blender's dab on each host equals stamp's (SPEC section 7)."""
+    for name, (_, location, _) in SCULPTS.items():
+        rest, faces, sculpted = rest_and_sculpt(hosts, name)
+        ours, _ = stamp(rest, faces, dabbed_vdm(), [Dab(location, 1.0)])
+        moved = (np.abs(sculpted - rest).max(axis=1) > 0).sum()
+        print(f"{name}: {moved} vertices moved, Blender vs stamp {np.abs(ours - sculpted).max():.1e} radii")
+        assert moved > 300 and np.abs(ours - sculpted).max() < 1e-5, name
