@@ -3,6 +3,7 @@
     import vdm_mitsuba as vm
     brush = vm.generate("A horn++ of a deer", out="horn.exr", device="cuda")
     brush = vm.fit("sculpt.ply", out="sculpt.exr")
+    brush = vm.pick("head.obj", at=(0, 1.6, 0.1), radius=0.05, out="ear.exr")
     vm.Brush.load("horn.exr").preview("horn.png")
 
 The public names are listed in ``__all__`` (docs/api.md). Pipeline, one module per stage: vdm
@@ -15,7 +16,7 @@ __version__ = "0.1.0"
 
 # Imported on first use, so ``vdm-mitsuba --help`` and light scripts need not load torch or Mitsuba.
 _PUBLIC = {
-    "Brush": "brush", "Guide": "api", "load_guide": "api", "generate": "api", "fit": "api",
+    "Brush": "brush", "Guide": "api", "load_guide": "api", "generate": "api", "fit": "api", "pick": "api",
     "RunConfig": "config", "run_options": "config", "InputError": "errors", "Interrupted": "errors",
     "check_run": "runs.checks", "check_target": "runs.checks", "initial_shape": "initial", "region_mask": "initial",
     "evaluate": "evaluate",

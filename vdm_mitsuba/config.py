@@ -22,6 +22,7 @@ from .axes import PRESETS as AXES_PRESETS
 from .errors import InputError
 from .fitting.frame import MESH_FRAMES, UP_AXES
 from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT, PRECISIONS
+from .stamp import VIEWS
 from .vdm import MIN_RESOLUTION
 
 LAPLACIANS = ("cotangent", "combinatorial")
@@ -232,6 +233,85 @@ class FitConfig:
         _require(self.up_axis in UP_AXES, "fit", "up_axis", self.up_axis, " or ".join(UP_AXES))
 
 
+def view_vectors(view: str) -> tuple | None:
+    """A pick's ``view`` text as its (right, up) screen axes, each (3,) floats: a name of
+    vdm_mitsuba.stamp.VIEWS (Blender's numpad views) or six numbers 'RX,RY,RZ,UX,UY,UZ' (a view
+    orbited anywhere); None for 'auto'. Raises ValueError for anything else."""
+    if view == "auto":
+        return None
+    if view in VIEWS:
+        return tuple(tuple(float(c) for c in axis) for axis in VIEWS[view])
+    numbers = [float(part) for part in view.split(",")]
+    if len(numbers) != 6 or not all(math.isfinite(c) for c in numbers):
+        raise ValueError(view)
+    return tuple(numbers[:3]), tuple(numbers[3:])
+
+
+def _view(text) -> bool:
+    try:
+        return isinstance(text, str) and (view_vectors(text) is None or _square_axes(*view_vectors(text)))
+    except ValueError:
+        return False
+
+
+def _square_axes(right, up) -> bool:
+    """Screen axes a view can have: both of unit length and square to each other (1e-3)."""
+    lengths = [math.sqrt(sum(c * c for c in axis)) for axis in (right, up)]
+    square = abs(sum(a * b for a, b in zip(right, up, strict=True))) <= 1e-3
+    return square and all(abs(length - 1) <= 1e-3 for length in lengths)
+
+
+@dataclass(frozen=True)
+class PickConfig:
+    """``pick``: the brush that, stamped with the same centre, radius, view and angle on the host
+    at rest, gives back the sculpt (vdm_mitsuba.fitting.pick).
+
+    mesh: the sculpt (PLY or OBJ).  at: (3,) the dab's centre, mesh units, on or near the surface.
+    radius: mesh units.  view: 'auto' (the numpad view looking most directly at the region), a
+    name of vdm_mitsuba.stamp.VIEWS, or 'RX,RY,RZ,UX,UY,UZ' (screen right and up in the file's
+    coordinates).  angle: degrees, as stamp's.  base: the mesh at rest (same vertices), or '' to
+    estimate the host.  faces: a file of the region's face indices (one a line, or .npy), or ''
+    for the region the radius bounds.  up_axis: the file's up axis, for the views (auto: Y for
+    OBJ, as Blender's, ZBrush's and 3D-Coat's exporters write it, Z for PLY).
+    """
+
+    mesh: str = ""
+    at: tuple = option(None, "--at", "Centre (mesh units)", "the brush centre X Y Z, on or near the surface, "
+                              "mesh units")
+    radius: float = option(None, "--radius", "Radius (mesh units)", "brush radius, mesh units",
+                                  limits=(0, None))
+    view: str = option("auto", "--view", "View", "the Blender view the brush is picked in: auto (the numpad view "
+                       f"looking most directly at the region), {', '.join(VIEWS)}, or RX,RY,RZ,UX,UY,UZ (screen "
+                       "right and up in the file's coordinates)")
+    angle: float = option(0.0, "--angle", "Angle (degrees)", "brush rotation in degrees, counter-clockwise on "
+                          "screen, as stamp's")
+    base: str = option("", "--base", "Mesh at rest", "the mesh before the detail (same vertices: an earlier save, a "
+                       "lower multires level); without it the host at rest is estimated")
+    faces: str = option("", "--faces", "Region faces", "the region as the file's face indices (one a line, or .npy); "
+                        "without it, the piece of surface the radius bounds")
+    resolution: int = option(512, "--resolution", "Brush size (px)", "VDM pixels per side",
+                             limits=(MIN_RESOLUTION, None))
+    up_axis: str = option("auto", "--up-axis", "Up axis", "the file's up axis, so that the views mean what they mean "
+                          "in Blender (auto: Y for OBJ, Z for PLY)", UP_AXES)
+
+    def __post_init__(self):
+        _require(isinstance(self.mesh, str), "pick", "mesh", self.mesh, "a file path")
+        at = self.at
+        _require(isinstance(at, (list, tuple)) and len(at) == 3 and all(_number(c) for c in at), "pick", "at", at,
+                 "a point X Y Z on or near the surface, mesh units")
+        object.__setattr__(self, "at", tuple(float(c) for c in at))  # TOML gives a list
+        _require(_number(self.radius) and self.radius > 0, "pick", "radius", self.radius,
+                 "a positive radius in mesh units")
+        _require(_view(self.view), "pick", "view", self.view,
+                 f"auto, {', '.join(VIEWS)} or RX,RY,RZ,UX,UY,UZ (two square unit vectors)")
+        _require(_number(self.angle), "pick", "angle", self.angle, "degrees")
+        _require(isinstance(self.base, str), "pick", "base", self.base, "a mesh path or '' for none")
+        _require(isinstance(self.faces, str), "pick", "faces", self.faces, "a file path or '' for none")
+        _require(isinstance(self.resolution, int) and self.resolution >= MIN_RESOLUTION, "pick", "resolution",
+                 self.resolution, f"an integer of at least {MIN_RESOLUTION}")
+        _require(self.up_axis in UP_AXES, "pick", "up_axis", self.up_axis, " or ".join(UP_AXES))
+
+
 @dataclass(frozen=True)
 class GuidanceConfig:
     """Text guidance (paper section 3.3; template and negative prompt from the release).
@@ -271,7 +351,7 @@ def _number(value) -> bool:
 
 
 SECTIONS = {"grid": GridConfig, "render": RenderConfig, "optim": OptimConfig, "fit": FitConfig,
-            "guidance": GuidanceConfig}
+            "guidance": GuidanceConfig, "pick": PickConfig}
 
 
 @dataclass(frozen=True)
@@ -281,6 +361,7 @@ class RunConfig:
     optim: OptimConfig = field(default_factory=OptimConfig)
     fit: FitConfig | None = None
     guidance: GuidanceConfig | None = None
+    pick: PickConfig | None = None
 
     def __post_init__(self):
         if self.guidance is not None:  # the guidance's views are of a brush seen from above
@@ -289,7 +370,9 @@ class RunConfig:
             check_device_precision(self.render.device, self.guidance.precision)
 
     def to_dict(self) -> dict:
-        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+        """The sections set, as dicts; a pick's its own alone (it renders and optimises nothing)."""
+        sections = ("pick",) if self.pick is not None else tuple(SECTIONS)
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None and k in sections}
 
     def differences(self, other: "RunConfig") -> list[tuple[str, object, object]]:
         """('section.field', other's value, this one's) for each field this config sets otherwise."""
@@ -358,9 +441,10 @@ def recorded_threads(config, source: str | None = None) -> int | None:
     return threads
 
 
-# --- run options: the fields of fit and generate that a flag or a keyword sets ---
+# --- run options: the fields of fit, generate and pick that a flag or a keyword sets ---
 
-COMMAND_SECTIONS = {"generate": ("grid", "render", "optim", "guidance"), "fit": ("grid", "render", "optim", "fit")}
+COMMAND_SECTIONS = {"generate": ("grid", "render", "optim", "guidance"), "fit": ("grid", "render", "optim", "fit"),
+                    "pick": ("pick",)}
 # fit converges in hundreds of steps on coarser renders, and compares its renders with the
 # target's, which brush-space face normals serve best; lambda 7.5 on the cot a + cot b
 # Laplacian is the preconditioner it was tuned with (15 on half that scale: with 15, the
@@ -372,9 +456,10 @@ COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 400, "lr": 0.03, "lam": 7.5,
                                       "final_share": 0.1},
                             "render": {"resolution": 256, "normal_space": "world", "elevation_min": -10.0},
                             "fit": {"surface_samples": 16384}},
-                    "generate": {}}
+                    "generate": {}, "pick": {}}
 # generate's guidance sees the brush from above (RunConfig's check); fit may look from below.
-COMMAND_LIMITS = {"generate": {"render": {"elevation_min": (0, 89), "elevation_max": (0, 89)}}, "fit": {}}
+COMMAND_LIMITS = {"generate": {"render": {"elevation_min": (0, 89), "elevation_max": (0, 89)}}, "fit": {},
+                  "pick": {}}
 
 
 class RunOption(NamedTuple):
@@ -408,7 +493,7 @@ class RunOption(NamedTuple):
 
 
 def run_options(command: str) -> list[RunOption]:
-    """The options of ``fit`` or ``generate``, with that command's defaults."""
+    """The options of ``fit``, ``generate`` or ``pick``, with that command's defaults."""
     options = []
     for section in COMMAND_SECTIONS[command]:
         for f in dataclasses.fields(SECTIONS[section]):
@@ -424,7 +509,8 @@ def run_options(command: str) -> list[RunOption]:
 
 
 def resolve_config(command: str, positional: str, config=None, source: str | None = None, **given) -> RunConfig:
-    """The RunConfig of a ``fit`` (positional = target) or ``generate`` (positional = prompt) run.
+    """The RunConfig of a ``fit`` (positional = target), ``generate`` (positional = prompt) or
+    ``pick`` (positional = the sculpt) run.
 
     Lowest first: the dataclass defaults, the command's defaults, ``config`` (a TOML path, a dict
     or a RunConfig, the same fields as the OUT.toml a run writes), then ``given`` run options by
@@ -452,7 +538,7 @@ def resolve_config(command: str, positional: str, config=None, source: str | Non
         option = options[keyword]
         data.setdefault(option.section, {})[option.field] = (not value) if option.invert else value
         from_config.discard((option.section, option.field))
-    section, key = {"fit": ("fit", "target"), "generate": ("guidance", "prompt")}[command]
+    section, key = {"fit": ("fit", "target"), "generate": ("guidance", "prompt"), "pick": ("pick", "mesh")}[command]
     if positional is not None:
         data.setdefault(section, {})[key] = str(positional)
         from_config.discard((section, key))

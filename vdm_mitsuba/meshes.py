@@ -17,17 +17,20 @@ class MeshFile(NamedTuple):
     faces: np.ndarray  # (F, 3) uint32 triangles
     uvs: np.ndarray | None  # (V, 2) float32 texture coordinates, or None if the file has none
     edges: np.ndarray  # (E, 2) int64 the polygons' own edges, without the diagonals the split adds
+    # (F,) int64 the file's polygon each triangle came from, numbered as the program that wrote the
+    # file numbers its faces (Blender's polygon indices); None: each triangle is its own polygon
+    polygons: np.ndarray | None = None
 
 
 def read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
     """(V, 3) float32 vertices and (F, 3) uint32 triangles of a PLY or OBJ file (polygons split)."""
-    vertices, faces, _, _ = read_mesh_file(path)
+    vertices, faces, *_ = read_mesh_file(path)
     return vertices, faces
 
 
 def read_mesh_uvs(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """``read_mesh`` plus the (V, 2) float32 texture coordinates, or None if the file has none."""
-    vertices, faces, uvs, _ = read_mesh_file(path)
+    vertices, faces, uvs, *_ = read_mesh_file(path)
     return vertices, faces, uvs
 
 
@@ -61,6 +64,8 @@ def read_mesh_file(path) -> MeshFile:
     if not isinstance(mesh, pv.PolyData):
         mesh = mesh.extract_surface()
     edges = polygon_edges(mesh)
+    # cells are numbered points, lines, then polygons; the triangles keep their polygon's number
+    mesh.cell_data["vdm_mitsuba_polygon"] = np.arange(mesh.n_cells) - (mesh.n_verts + mesh.n_lines)
     mesh = mesh.triangulate()
     if mesh.n_points == 0 or mesh.n_cells == 0:
         raise InputError(f"{path}: expected a mesh with triangles, "
@@ -77,7 +82,24 @@ def read_mesh_file(path) -> MeshFile:
         uvs = np.asarray(uvs, np.float32)
         if not np.isfinite(uvs).all():
             raise InputError(f"{path}: expected finite texture coordinates, found NaN or Inf")
-    return MeshFile(vertices, faces.astype(np.uint32), uvs, edges)
+    polygons = np.asarray(mesh.cell_data["vdm_mitsuba_polygon"], np.int64)[mesh.n_cells - len(faces):]
+    return MeshFile(vertices, faces.astype(np.uint32), uvs, edges, polygons)
+
+
+def mesh_from_arrays(mesh, name: str, expected: str = "a path or a (vertices, faces) pair") -> MeshFile:
+    """A (vertices (V, 3), faces (F, 3)) pair as a MeshFile (float32 vertices, uint32 triangles,
+    each its own polygon), or an InputError naming ``name`` saying what was ``expected``."""
+    try:
+        vertices, faces = (np.asarray(a) for a in mesh)
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: expected {expected}") from None
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3 or not len(faces):
+        raise InputError(f"{name}: expected vertices (V, 3) and triangles (F, 3), "
+                         f"got {vertices.shape} and {faces.shape}")
+    if not np.isfinite(vertices).all() or faces.min() < 0 or faces.max() >= len(vertices):
+        raise InputError(f"{name}: expected finite vertices and face indices below {len(vertices)}")
+    faces = faces.astype(np.uint32)
+    return MeshFile(vertices.astype(np.float32), faces, None, triangle_edges(faces))
 
 
 def polygon_edges(mesh) -> np.ndarray:

@@ -14,12 +14,14 @@ from .brush import BRUSH_COMMANDS, add_brush_commands
 from .doctor import DOCTOR_COMMANDS, add_doctor_command
 from .evaluate import EVAL_COMMANDS, add_eval_command
 from .extension import EXTENSION_COMMANDS, add_extension_commands
+from .pick import PICK_COMMANDS, add_pick_command
 from .run import RUN_COMMANDS, add_run_commands
 from .studio import STUDIO_COMMANDS, add_studio_command
 
 # Each family of commands: what adds its subparsers, and its run functions by command name (one line each).
 REGISTRY = (
     (add_run_commands, RUN_COMMANDS),
+    (add_pick_command, PICK_COMMANDS),
     (add_batch_command, BATCH_COMMANDS),
     (add_brush_commands, BRUSH_COMMANDS),
     (add_eval_command, EVAL_COMMANDS),

@@ -11,7 +11,7 @@ from ..errors import InputError
 OTHER_FLAGS = ("out", "half", "snapshot_every", "resume", "config", "ray", "library", "columns", "size", "frames",
                "radius", "view", "at", "prompt", "axes", "in_axes", "fade_width", "catalog", "clip", "executable")
 FLAGS = {**{keyword: "--" + keyword.replace("_", "-") for keyword in OTHER_FLAGS},
-         **{option.keyword: option.flag for command in ("generate", "fit") for option in run_options(command)}}
+         **{option.keyword: option.flag for command in ("generate", "fit", "pick") for option in run_options(command)}}
 # Keyword values that a flag of another name gives (``fade_width=0`` is ``export --no-fade``).
 VALUE_FLAGS = {"fade_width=0": "--no-fade", "clip=None": "--no-clip"}
 # A hint in a message, a keyword as a Python call gives it (``use device='cpu'``, ``drop half=True``),
@@ -20,7 +20,7 @@ HINT = re.compile(r"""(?<!\w)(?:'[^']*'|"[^"]*")|(?<![\w-])([a-z][a-z_]*)=('[^'\
 
 
 # Keywords that are positional arguments of a command, named there as they are (`generate PROMPT`).
-POSITIONAL = {"generate": ("prompt",), "prompt-weights": ("prompt",)}
+POSITIONAL = {"generate": ("prompt",), "prompt-weights": ("prompt",), "pick": ("mesh",)}
 
 
 def flag_message(err: InputError, command: str = "") -> str:

@@ -118,6 +118,23 @@ def bake(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, resolution: i
     cover : the UVs must cover the square; else pixels outside them stay at rest (a computed
             map of a plane whose border ring lies inside the square: round, or at pixel centres).
     """
+    return points_to_vdm(*bake_points(vertices, faces, uvs, resolution, cover), resolution)
+
+
+def points_to_vdm(pixel: np.ndarray, surface: np.ndarray, resolution: int) -> np.ndarray:
+    """(R, R, 3) float32 VDM: the ``surface`` points (P, 3) at ``pixel`` (P,) (``bake_points``)
+    less their pixel centres' rest positions; the other pixels at rest (zero)."""
+    rest = np.concatenate([pixel_positions(resolution).reshape(-1, 2), np.zeros((resolution ** 2, 1))], axis=1)
+    points = rest.copy()
+    points[pixel] = surface
+    return (points - rest).reshape(resolution, resolution, 3).astype(np.float32)
+
+
+def bake_points(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, resolution: int,
+                cover: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The pixels the UVs cover, (P,) flat indices i * R + j in order, and (P, 3) float64 the
+    surface point at each one's centre: ``bake``'s arguments, before the rest positions are taken
+    off. Raises UVError."""
     faces = np.asarray(faces, np.int64)
     uv_triangles = np.asarray(uvs, np.float64)[faces]
     raster = rasterise(uv_triangles, resolution)
@@ -130,7 +147,4 @@ def bake(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, resolution: i
     last = np.append(raster.pixel[order][1:] != raster.pixel[order][:-1], True)
     chosen = order[last]  # sorted by pixel, one per covered pixel
     corners = np.asarray(vertices, np.float64)[faces[raster.face[chosen]]]  # (P, 3, 3)
-    rest = np.concatenate([pixel_positions(resolution).reshape(-1, 2), np.zeros((resolution ** 2, 1))], axis=1)
-    points = rest.copy()
-    points[raster.pixel[chosen]] = np.einsum("pk,pkd->pd", raster.weights[chosen], corners)
-    return (points - rest).reshape(resolution, resolution, 3).astype(np.float32)
+    return raster.pixel[chosen], np.einsum("pk,pkd->pd", raster.weights[chosen], corners)

@@ -21,20 +21,37 @@ def disk_problem(vertices: np.ndarray, faces: np.ndarray) -> str | None:
     """
     import igl
 
-    faces = np.asarray(faces, np.int64)
-    parts = int(np.unique(igl.vertex_components(faces)[np.unique(faces)]).size)
-    if parts > 1:
-        return f"the mesh has {parts} separate parts"
-    if not igl.is_edge_manifold(faces)[0]:
-        return "the mesh is not manifold (an edge is shared by more than two triangles)"
-    loops = igl.boundary_loop_all(faces)
-    if not loops:
-        return "the mesh is closed (no boundary loop)"
-    if len(loops) > 1:
-        return f"the mesh has {len(loops)} boundary loops (a hole in the plane)"
-    height = float(np.abs(np.asarray(vertices)[loops[0], 2]).max())
+    problem = topology_problem(faces, "the mesh", "a hole in the plane")
+    if problem is not None:
+        return problem
+    height = float(np.abs(np.asarray(vertices)[igl.boundary_loop(np.asarray(faces, np.int64)), 2]).max())
     if height > FLAT:
         return f"its border is displaced up to {height:.3g} radii off the z = 0 plane"
+    return None
+
+
+def topology_problem(faces: np.ndarray, subject: str, hole: str) -> str | None:
+    """Why triangles (F, 3) of welded vertices are not a disk, in one line about ``subject``, or
+    None: several parts, a non-manifold edge, no boundary, several boundary loops (``hole`` says
+    what that is), or a handle (Euler characteristic V - E + F below 1)."""
+    import igl
+
+    faces = np.asarray(faces, np.int64)
+    used = np.unique(faces)
+    parts = int(np.unique(igl.vertex_components(faces)[used]).size)
+    if parts > 1:
+        return f"{subject} has {parts} separate parts"
+    if not igl.is_edge_manifold(faces)[0]:
+        return f"{subject} is not manifold (an edge is shared by more than two triangles)"
+    loops = igl.boundary_loop_all(faces)
+    if not loops:
+        return f"{subject} is closed (no boundary loop)"
+    if len(loops) > 1:
+        return f"{subject} has {len(loops)} boundary loops ({hole})"
+    edges = np.unique(np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1), axis=0)
+    euler = len(used) - len(edges) + len(faces)
+    if euler != 1:
+        return f"{subject} has {(1 - euler) // 2 or 1} handle{'s' * (euler < -1)} (a tunnel through it)"
     return None
 
 
@@ -46,15 +63,11 @@ def harmonic_uvs(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray) -> 
     back the grid's rest positions. Raises UVError when the map folds a triangle (a boundary that
     is not convex can make it)."""
     import igl
-    import scipy.sparse as sp
     from scipy.sparse.linalg import spsolve
 
-    faces, edges, count = np.asarray(faces, np.int64), np.asarray(edges, np.int64), len(vertices)
+    faces, count = np.asarray(faces, np.int64), len(vertices)
     loop = np.asarray(igl.boundary_loop(faces), np.int64)
-    both = np.concatenate([edges, edges[:, ::-1]])
-    adjacency = sp.csr_matrix((np.ones(len(both)), (both[:, 0], both[:, 1])), shape=(count, count))
-    adjacency.data[:] = 1.0  # an edge two polygons share counts once
-    laplacian = (sp.diags(np.asarray(adjacency.sum(axis=1)).ravel()) - adjacency).tocsr()  # uniform weights
+    laplacian = uniform_laplacian(edges, count)
     inner = np.setdiff1d(np.arange(count), loop)
     xy = np.zeros((count, 2))
     xy[loop] = np.asarray(vertices, np.float64)[loop, :2]  # the ring where it rests
@@ -65,6 +78,19 @@ def harmonic_uvs(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray) -> 
     if flipped:
         raise UVError(f"the computed map folds {flipped} of {len(faces)} triangles (its boundary is not convex)")
     return uvs
+
+
+def uniform_laplacian(edges: np.ndarray, count: int):
+    """(count, count) scipy CSR graph Laplacian with uniform weights over ``edges`` (E, 2): each
+    vertex's number of neighbours on the diagonal, -1 for each neighbour (an edge given twice,
+    as two polygons share it, counts once)."""
+    import scipy.sparse as sp
+
+    edges = np.asarray(edges, np.int64)
+    both = np.concatenate([edges, edges[:, ::-1]])
+    adjacency = sp.csr_matrix((np.ones(len(both)), (both[:, 0], both[:, 1])), shape=(count, count))
+    adjacency.data[:] = 1.0
+    return (sp.diags(np.asarray(adjacency.sum(axis=1)).ravel()) - adjacency).tocsr()
 
 
 def worst_stretch(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray) -> float:

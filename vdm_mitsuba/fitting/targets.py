@@ -9,7 +9,7 @@ from ..config import FitConfig
 from ..errors import InputError
 from ..files import read_exr
 from ..grid import grid_faces, vdm_to_vertices
-from ..meshes import MESH_SUFFIXES, MeshFile, read_mesh_file, triangle_edges
+from ..meshes import MESH_SUFFIXES, MeshFile, mesh_from_arrays, read_mesh_file
 from ..vdm import check_vdm
 from .frame import Frame, read_frame
 
@@ -50,17 +50,8 @@ def target_from_arrays(target, name: str = "target", fit: FitConfig = DEFAULT_FI
     if isinstance(target, np.ndarray):
         vdm = check_vdm(target, name)
         return Target(vdm_to_vertices(vdm), grid_faces(vdm.shape[0]), displaced_pixels(vdm), None, None, None)
-    try:
-        vertices, faces = (np.asarray(a) for a in target)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: expected a path, an (H, W, 3) VDM array or a (vertices, faces) pair") from None
-    if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3 or not len(faces):
-        raise InputError(f"{name}: expected vertices (V, 3) and triangles (F, 3), "
-                         f"got {vertices.shape} and {faces.shape}")
-    if not np.isfinite(vertices).all() or faces.min() < 0 or faces.max() >= len(vertices):
-        raise InputError(f"{name}: expected finite vertices and face indices below {len(vertices)}")
-    faces = faces.astype(np.uint32)
-    return mesh_target(name, MeshFile(vertices.astype(np.float32), faces, None, triangle_edges(faces)), fit)
+    expected = "a path, an (H, W, 3) VDM array or a (vertices, faces) pair"
+    return mesh_target(name, mesh_from_arrays(target, name, expected), fit)
 
 
 def mesh_target(name: str, mesh: MeshFile, fit: FitConfig) -> Target:

@@ -9,23 +9,30 @@ from pathlib import Path
 from ..config import FitConfig, RunConfig
 from ..errors import InputError
 
-COMMANDS = ("generate", "fit")
+COMMANDS = ("generate", "fit", "pick")
+SECTION = {"generate": "guidance", "fit": "fit", "pick": "pick"}
 
 
-def check_run(command: str, config: RunConfig):
-    """Refuses a ``generate`` or ``fit`` run of ``config`` that would fail on its inputs: the
-    config's sections (each field is checked where it is built), the guidance's prompt, CFG scale
-    and negative prompt (no model needed), and the files it reads (init, mask, fit's target).
-    Returns fit's target as read (``check_target``), so the fit need not read it again; else None."""
+def check_run(command: str, config: RunConfig, given: dict | None = None):
+    """Refuses a ``generate``, ``fit`` or ``pick`` run of ``config`` that would fail on its inputs:
+    the config's sections (each field is checked where it is built), the guidance's prompt, CFG
+    scale and negative prompt (no model needed), and the files it reads (init, mask, fit's
+    target; pick's sculpt, base and faces, or those ``given`` in memory, by keyword).
+    Returns fit's target as read (``check_target``) or pick's inputs (a
+    vdm_mitsuba.fitting.pick.PickInputs), so the run need not read them again; else None."""
     from ..initial import initial_vdm, load_mask
 
     if command not in COMMANDS:
-        raise InputError(f"command {command!r}: expected generate or fit")
+        raise InputError(f"command {command!r}: expected generate, fit or pick")
     if not isinstance(config, RunConfig):
         raise InputError(f"config {type(config).__name__}: expected a RunConfig (vdm_mitsuba.config.resolve_config)")
-    section = "guidance" if command == "generate" else "fit"
+    section = SECTION[command]
     if getattr(config, section) is None:
         raise InputError(f"{command}: expected a config with a [{section}] section")
+    if command == "pick":
+        from ..fitting.pick import read_inputs
+
+        return read_inputs(config.pick, given)
     target = None
     if command == "generate":
         from ..guidance import check_inputs

@@ -19,7 +19,7 @@ import threading
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import TYPE_CHECKING, Callable, NamedTuple
 
 import numpy as np
 
@@ -30,8 +30,10 @@ from ..files import atomic_path, check_output_path, write_exr, write_png
 from ..grid import grid_faces, vdm_to_vertices
 from ..initial import initial_vdm, load_mask
 from ..laplacian import mesh_laplacian
-from ..loop import Level, Optimisation, Schedule, coarse_to_fine
 from ..vdm import resample
+
+if TYPE_CHECKING:  # the loop imports torch and Mitsuba, which only a run needs
+    from ..loop import Schedule
 
 # callback(iteration, loss, brush so far) -> False to stop the run (its checkpoint saved)
 Callback = Callable[[int, float, Brush], object]
@@ -139,11 +141,13 @@ class RunFolder:
             return None
 
 
-def build_optimisation(config: RunConfig, loss_term) -> Schedule:
+def build_optimisation(config: RunConfig, loss_term) -> "Schedule":
     """The optimisation of ``config`` under ``loss_term``: one level, or coarse to fine with
     ``optim.coarse_resolution``. Each level has the Laplacian of the initial shape at its own
     resolution, and ``loss_term`` is wrapped by the regularised baseline when
     ``optim.laplacian_reg`` > 0."""
+    from ..loop import Level, Optimisation, Schedule, coarse_to_fine
+
     grid, optim = config.grid, config.optim
 
     def initial_vertices(resolution: int) -> np.ndarray:
@@ -195,12 +199,12 @@ def run_threads(folder: RunFolder, threads: int | None = None) -> int:
     return threads or torch.get_num_threads()
 
 
-def save_checkpoint(path: Path, run: Schedule, config: RunConfig, threads: int) -> None:
+def save_checkpoint(path: Path, run: "Schedule", config: RunConfig, threads: int) -> None:
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez(f, config=np.array(config.to_toml()), threads=np.array(threads), **run.state_dict())
 
 
-def load_checkpoint(path: Path, run: Schedule, config: RunConfig) -> None:
+def load_checkpoint(path: Path, run: "Schedule", config: RunConfig) -> None:
     if not path.is_file():
         raise InputError(f"resume: no checkpoint at {path}", "resume")
     with np.load(path) as saved:
@@ -213,7 +217,7 @@ def load_checkpoint(path: Path, run: Schedule, config: RunConfig) -> None:
     run.load_state_dict(state)
 
 
-def write_snapshot(folder: Path, run: Schedule) -> None:
+def write_snapshot(folder: Path, run: "Schedule") -> None:
     folder.mkdir(exist_ok=True)
     name = f"iter_{run.iteration:06d}"
     write_exr(folder / f"{name}.exr", run.vdm())

@@ -1,0 +1,176 @@
+"""The host at rest under a sculpted detail, estimated from the surface around it (SPEC section 7).
+
+A dab moves only the vertices within its radius r, so the surface from r to 1.7 r around the
+region (the band) is the host at rest. Its heights over the brush plane are filled in under the
+region (vdm_mitsuba.fitting.heights). The region's vertices are placed on that host by the
+uniform harmonic map of their graph onto it, the ring of vertices at rest held where it lies: as
+Tutte's embedding gives back a plane's rest positions, this gives back a curved host's, where the
+map onto the flat plane (vdm_mitsuba.fitting.mapping) squeezes them towards the ring by the
+host's slope (measured: 0.016 radii on a sphere of radius 2 r, a brush 0.004 radii off; over the
+host 0.001). The brush normal is stamp's area normal of that host, so the map, the fill and the
+normal are solved in turn until the normal settles.
+"""
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+from ..errors import InputError
+from ..stamp import NORMAL_RADIUS_FACTOR, area_normal, vertex_normals
+from .bake import UVError, signed_areas
+from .heights import HeightFill, choose_quadric
+from .mapping import uniform_laplacian
+
+BAND = 1.7  # radii: the band of surface the fill continues reaches this far from the centre
+SAMPLES = 600  # band vertices the fill passes through at most: all of the ring, the rest by index stride
+# A band vertex whose normal turns further than 60 degrees from the brush normal is left out of
+# the fill: where the host curves away, heights over the plane stop being a function.
+FACING = 0.5
+ITERATIONS = 6  # of map, fill and normal, at most
+SETTLED = 1e-10  # the normal has settled when it moves less than this (radians)
+MAP_STEPS = 10  # Gauss-Newton steps of the map onto the host, at most
+MAP_SETTLED = 1e-7  # radii: the map has settled when no vertex moves further
+
+
+class Host(NamedTuple):
+    """The host at rest over a region, in the brush frame.
+
+    frame  : (3, 3) rows brush X, Y and the normal n, in the file's axes.
+    plane  : (N, 2) float64 each region vertex's place on the brush plane (radii from the centre).
+    height : (N,) float64 the host's height there above the brush plane (radii).
+    """
+
+    frame: np.ndarray
+    plane: np.ndarray
+    height: np.ndarray
+
+
+def band_samples(band: np.ndarray, ring: np.ndarray, normals: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """Indices into ``band`` (M, 3) of the points the fill passes through: every ring point
+    (``ring`` (M,) bool) and, by index stride, at most SAMPLES in all of those facing ``normal``
+    (their ``normals`` (M, 3) within 60 degrees of it). By index, so the same vertices are taken
+    whatever the sculpt's place, scale or turn."""
+    facing = np.flatnonzero(~ring & (normals @ normal >= FACING))
+    stride = max(1, -(-len(facing) // max(SAMPLES - int(ring.sum()), 1)))
+    return np.union1d(np.flatnonzero(ring), facing[::stride])
+
+
+class RegionMap:
+    """The uniform harmonic map of a region's graph onto a height field h over the brush plane, its
+    ring held: the places p (N, 2) minimising the sum over edges of |P(p_i) - P(p_j)|^2, P(p) =
+    (p, h(p)), by Gauss-Newton (P linearised at each vertex: P(p + d) = P(p) + J d, J = [I; grad h]),
+    from the map onto the flat plane (one solve of the uniform Laplacian's inner block)."""
+
+    def __init__(self, edges: np.ndarray, ring: np.ndarray):
+        """edges : (E, 2) the region's polygon edges.  ring : (N,) bool the vertices held."""
+        self.edges = np.unique(np.sort(np.asarray(edges, np.int64), axis=1), axis=0)
+        self.ring, self.inner = ring, ~ring
+        self.unknown = np.full(len(ring), -1)
+        self.unknown[self.inner] = np.arange(int(self.inner.sum()))
+        self.laplacian = uniform_laplacian(self.edges, len(ring))
+
+    def flat(self, ring_plane: np.ndarray) -> np.ndarray:
+        """(N, 2) the map onto the plane itself, the ring at ``ring_plane`` (K, 2): each inner vertex at
+        the mean of its neighbours, L_ii p_i = -L_ib p_b."""
+        from scipy.sparse.linalg import spsolve
+
+        rows = self.laplacian[self.inner]
+        plane = np.zeros((len(self.ring), 2))
+        plane[self.ring] = ring_plane
+        plane[self.inner] = spsolve(rows[:, self.inner].tocsc(), -(rows[:, self.ring] @ ring_plane)).reshape(-1, 2)
+        return plane
+
+    def onto(self, plane: np.ndarray, ring_height: np.ndarray, fill: HeightFill) -> tuple[np.ndarray, np.ndarray]:
+        """The places (N, 2) and heights (N,) of the map onto ``fill``'s heights, from ``plane`` (N, 2)
+        (its ring where it is held), the ring's heights ``ring_height`` (K,)."""
+        plane, height, slope = plane.copy(), np.zeros(len(self.ring)), np.zeros((len(self.ring), 2))
+        height[self.ring] = ring_height
+        energy = None
+        for _ in range(MAP_STEPS):
+            height[self.inner], slope[self.inner] = fill.at(plane[self.inner], gradient=True)  # the ring's: held
+            points = np.concatenate([plane, height[:, None]], axis=1)
+            energy = energy if energy is not None else self._energy(points)
+            step = self._step(points, slope)
+            for scale in 0.5 ** np.arange(8):  # the longest step that lowers the energy
+                trial = plane.copy()
+                trial[self.inner] += scale * step
+                trial_height = height.copy()
+                trial_height[self.inner] = fill.at(trial[self.inner])
+                trial_energy = self._energy(np.concatenate([trial, trial_height[:, None]], axis=1))
+                if trial_energy <= energy:
+                    break
+            else:
+                break
+            plane, height, energy = trial, trial_height, trial_energy
+            if scale * np.abs(step).max() < MAP_SETTLED:
+                break
+        height[self.inner] = fill.at(plane[self.inner])
+        return plane, height
+
+    def _energy(self, points: np.ndarray) -> float:
+        return float(((points[self.edges[:, 0]] - points[self.edges[:, 1]]) ** 2).sum())
+
+    def _step(self, points: np.ndarray, slope: np.ndarray) -> np.ndarray:
+        """(I, 2) the Gauss-Newton step of the inner vertices: sum over edges of J_a^T J_b blocks
+        (J^T J = I + g_a g_b^T) against -J^T (P_i - P_j)."""
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import spsolve
+
+        a, b = self.edges[:, 0], self.edges[:, 1]
+        residual = points[a] - points[b]  # (E, 3)
+        rows, cols, values = [], [], []
+        right = np.zeros((len(self.ring), 2))
+        for first, second, sign in ((a, a, 1.0), (b, b, 1.0), (a, b, -1.0), (b, a, -1.0)):
+            for k in range(2):
+                for m in range(2):
+                    rows.append(2 * first + k)
+                    cols.append(2 * second + m)
+                    values.append(sign * ((k == m) + slope[first, k] * slope[second, m]))
+        for vertex, sign in ((a, -1.0), (b, 1.0)):
+            np.add.at(right, vertex, sign * (residual[:, :2] + slope[vertex] * residual[:, 2:]))
+        count = 2 * len(self.ring)
+        normal = sp.csr_matrix((np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))),
+                               shape=(count, count))
+        keep = np.flatnonzero(np.repeat(self.inner, 2))
+        return spsolve(normal[keep][:, keep].tocsc(), right.ravel()[keep]).reshape(-1, 2)
+
+
+def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, ring: np.ndarray, band: np.ndarray,
+                  band_ring: np.ndarray, band_normals: np.ndarray,
+                  frame_of: Callable[[np.ndarray], np.ndarray]) -> Host:
+    """The host at rest under a region, in the frame ``frame_of(n)`` of its own area normal n
+    (stamp.area_normal: the vertices within half the radius).
+
+    positions : (N, 3) the region's vertices (radii from the centre, the file's axes); faces (F, 3)
+                and polygon edges (E, 2) over them; ring (N,) bool: the vertices at rest around it.
+    band      : (M, 3) the surface at rest around the region, ``band_ring`` (M,) bool which of it
+                is the ring, ``band_normals`` (M, 3) its vertex normals.
+    Starts from the band's mean normal and fills again until the normal settles; the band's
+    points the fill goes through, and whether over a quadric, are the first frame's. Raises
+    UVError when the map folds a triangle (the ring's projection bends back on itself).
+    """
+    normal = band_normals.sum(axis=0)
+    normal /= np.linalg.norm(normal)
+    known = band[band_samples(band, band_ring, band_normals, normal)]
+    region_map = RegionMap(edges, ring)
+    quadric, rest = None, None
+    for _ in range(ITERATIONS):
+        frame = frame_of(normal)
+        local, heights = positions @ frame.T, known @ frame.T
+        if quadric is None:
+            quadric = choose_quadric(heights[:, :2], heights[:, 2])
+        fill = HeightFill.through(heights[:, :2], heights[:, 2], quadric)
+        start = region_map.flat(local[ring, :2]) if rest is None else rest @ frame[:2].T  # the last frame's, turned
+        plane, height = region_map.onto(start, local[ring, 2], fill)
+        rest = np.concatenate([plane, height[:, None]], axis=1) @ frame  # back in the file's axes
+        rest[ring] = positions[ring]
+        settled = area_normal(rest, vertex_normals(rest, faces), np.zeros(3), 1.0)
+        if settled is None:
+            raise InputError(f"radius: no vertex of the host within {NORMAL_RADIUS_FACTOR:g} x the radius of the "
+                             "centre to take the brush normal from; expected a larger radius", "radius")
+        if np.linalg.norm(settled - normal) < SETTLED:
+            break
+        normal = settled
+    flipped = int((signed_areas(plane[faces]) <= 0).sum())
+    if flipped:
+        raise UVError(f"the map onto the host folds {flipped} of {len(faces)} triangles")
+    return Host(frame, plane, height)
