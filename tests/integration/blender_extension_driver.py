@@ -17,8 +17,9 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/: blender_dab's sculpting
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # beside this file: blender_dab's sculpting, the hosts
 import blender_dab
+import blender_hosts
 
 ADDON = "bl_ext.user_default.vdm_mitsuba"
 TINY = dict(iterations=3, resolution=32, render_res=32, views=1, snapshot_every=0)
@@ -250,8 +251,78 @@ def main(spec_path):
 
     report["runs"] = sorted(p.name for p in runs_folder().iterdir())
     report["runs_folder"] = str(runs_folder())
+    report["selection"] = brush_from_selection(out)
     np.savez(out / "arrays.npz", **arrays)
     (out / "report.json").write_text(json.dumps(report, indent=1))
+
+
+def brush_from_selection(out: Path) -> dict:
+    """8. Brush from Selection on an icosphere cap sculpted with the Sculpt brush, then moved,
+    turned and scaled (pick works in the exported world coordinates): the faces around the dab
+    selected in Edit Mode, the 3D cursor on them, run in the viewport; the cursor away, run with
+    no 3D view (the selection's centre, top view); and bad input. Writes the sculpt's world
+    vertices, its triangles and the selected faces as OUT/selection_*.npy."""
+    ops, assets = bpy.ops.vdm_mitsuba, importlib.import_module(ADDON + ".blender_assets")
+    bpy.ops.object.mode_set(mode="OBJECT")
+    obj = blender_hosts.sphere_cap(radius=3, subdivisions=7, lowest=0.5)
+    obj.name = "Cap"
+    bpy.ops.object.mode_set(mode="SCULPT")
+    activate("Sculpt")
+    bpy.ops.object.mode_set(mode="OBJECT")
+    rest, location = blender_hosts.positions(obj), np.array([0.4, -0.3, np.sqrt(9 - 0.25)])
+    blender_hosts.dab_once(obj, rest, {"location": location.tolist(), "radius": 1.0})
+    obj.location, obj.rotation_euler, obj.scale = (1.0, -2.0, 0.5), (0.4, -0.3, 0.2), (1.5, 1.5, 1.5)
+    bpy.context.view_layer.update()  # matrix_world
+    transform = np.array(obj.matrix_world)
+    world = blender_hosts.positions(obj) @ transform[:3, :3].T + transform[:3, 3]
+    triangles = blender_hosts.triangles(obj)  # the cap's polygons are triangles: the same numbers
+    inside = np.linalg.norm(rest - location, axis=1) < 0.95
+    selected = np.flatnonzero(inside[triangles].all(axis=1))
+    np.save(out / "selection_vertices.npy", world)
+    np.save(out / "selection_triangles.npy", triangles)
+    np.save(out / "selection_faces.npy", selected)
+    report = {"bad": {}}
+    report["bad"]["object mode"] = attempt(ops.brush_from_selection, resolution=128, wait=True)
+
+    def select(faces):
+        """Exactly ``faces`` selected in Edit Mode, face select mode (a new primitive has everything selected)."""
+        bpy.ops.object.mode_set(mode="EDIT")
+        bpy.context.tool_settings.mesh_select_mode = (False, False, True)
+        bpy.ops.mesh.select_all(action="DESELECT")
+        bpy.ops.object.mode_set(mode="OBJECT")
+        chosen = np.zeros(len(obj.data.polygons), bool)
+        chosen[faces] = True
+        obj.data.polygons.foreach_set("select", chosen)  # held in Edit Mode (SPEC section 7)
+        bpy.ops.object.mode_set(mode="EDIT")
+
+    select([])
+    report["bad"]["nothing selected"] = attempt(ops.brush_from_selection, resolution=128, wait=True)
+    select(np.arange(len(obj.data.polygons)))  # the whole cap: no surface around it for the host
+    report["bad"]["refused by pick"] = attempt(ops.brush_from_selection, resolution=128, wait=True)
+    select(selected)
+    window, area, region = blender_dab.viewport()
+    nearest = selected[np.argmin(np.linalg.norm(rest[triangles[selected]].mean(axis=1) - location, axis=1))]
+    cases = {"viewport": (world[triangles[nearest]].mean(axis=0), {"window": window, "area": area, "region": region}),
+             "no view": (np.zeros(3), {})}
+    for case, (cursor, override) in cases.items():
+        bpy.context.scene.cursor.location = cursor
+        with bpy.context.temp_override(**override):
+            report[case] = attempt(ops.brush_from_selection, resolution=128, wait=True)
+        report[case].update(cursor=cursor.tolist(), mode=obj.mode, active=bpy.context.tool_settings.sculpt.brush.name,
+                            brush={k: v for k, v in brush_report("Cap pick").items() if k != "pixels"})
+        brush = bpy.data.brushes["Cap pick"]
+        np.save(out / f"selection_{case}_pixels.npy", blender_dab.image_pixels(brush.texture.image)[0])
+        assets.remove_brush(bpy, brush)  # the next case's brush is new whether or not names are reused
+        bpy.ops.object.mode_set(mode="EDIT")
+    # the screen axes Blender's strokes use (blender_dab.view_axes: the inverse perspective matrix)
+    right, up = blender_dab.view_axes(area.spaces.active.region_3d)
+    report["viewport"].update(right=right, up=up)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=2)  # closed: every face selected has no border
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_all(action="SELECT")
+    report["bad"]["closed"] = attempt(ops.brush_from_selection, resolution=128, wait=True)
+    return report
 
 
 if __name__ == "__main__":

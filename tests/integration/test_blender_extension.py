@@ -216,8 +216,9 @@ def test_panel_offers_every_way_to_a_brush_and_the_run(extension):
     on, the run's line with Resume, and its latest snapshot."""
     drawn = extension["report"]["panel_draw"]
     operators = [d[1] for d in drawn if d[0] == "operator"]
-    assert operators == ["vdm_mitsuba.brush_from_sculpt", "vdm_mitsuba.brush_from_text", "vdm_mitsuba.import_vdm",
-                         "vdm_mitsuba.save_library", "vdm_mitsuba.resume"]
+    assert operators == ["vdm_mitsuba.brush_from_sculpt", "vdm_mitsuba.brush_from_selection",
+                         "vdm_mitsuba.brush_from_text", "vdm_mitsuba.import_vdm", "vdm_mitsuba.save_library",
+                         "vdm_mitsuba.resume"]
     passed = {d[2] for d in drawn if d[0] == "set" and d[1] == "vdm_mitsuba.brush_from_text"}
     assert {"prompt", "model", "iterations", "resolution", "init_from_sculpt", "mask_group", "mask_ratio"} <= passed
     assert ["prop", "mask_group", "vertex_groups"] in drawn and ["prop", "mask_ratio"] in drawn
@@ -246,3 +247,75 @@ def test_prompt_weights_and_extension_bad_input(tmp_path, capsys):
         build_extension(tmp_path / "x.zip", tmp_path / "none")
     assert (str(raised.value), raised.value.keyword) == (f"executable {tmp_path / 'none'}: no such file", "executable")
     assert list(tmp_path.iterdir()) == []
+
+
+SELECTION_BAD = {
+    "object mode": "Brush from selection: 'Cap' is in Object Mode: select the detail's faces in Edit Mode",
+    "nothing selected": "Brush from selection: no face of 'Cap' is selected: select the detail's faces in Edit Mode",
+    "closed": "Brush from selection: the selected faces of 'Icosphere' have no border (a closed surface): select a "
+              "patch of the surface around the detail",
+    "refused by pick": "vdm-mitsuba pick: error: --faces faces.txt: the selected faces reach the mesh's own border",
+}
+
+
+@pytest.mark.parametrize("case", SELECTION_BAD)
+def test_brush_from_selection_bad_input_is_one_line_and_leaves_nothing(extension, case):
+    outcome = extension["report"]["selection"]["bad"][case]
+    error = outcome["error"]
+    assert error.startswith("Error: ") and SELECTION_BAD[case] in error and "\n" not in error, error
+    assert outcome["new_brushes"] == [] and outcome["new_runs"] == []
+
+
+def selection_centre(vertices, triangles, selected) -> np.ndarray:
+    """The selection's centre on the surface, as docs/blender.md defines it: the area-weighted
+    centroid of the selected triangles moved along their area normal onto the nearest of them
+    (pyvista's ray caster, not the add-on's)."""
+    import pyvista as pv
+
+    corners = vertices[triangles[selected]].astype(np.float64)
+    areas = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]) / 2
+    normal = areas.sum(axis=0) / np.linalg.norm(areas.sum(axis=0))
+    weights = np.linalg.norm(areas, axis=1)
+    centroid = (corners.mean(axis=1) * weights[:, None]).sum(axis=0) / weights.sum()
+    patch = pv.PolyData(vertices.astype(np.float64), np.hstack([np.full((len(selected), 1), 3),
+                                                               triangles[selected]]).astype(np.int64))
+    hits, _ = patch.ray_trace(centroid - 10 * normal, centroid + 10 * normal, first_point=False)
+    return hits[np.argmin(np.linalg.norm(hits - centroid, axis=1))]
+
+
+def border_radius(vertices, triangles, selected, centre) -> float:
+    """The largest distance from ``centre`` to a vertex of an edge that only one selected triangle has."""
+    edges = np.sort(np.concatenate([triangles[selected][:, [0, 1]], triangles[selected][:, [1, 2]],
+                                    triangles[selected][:, [2, 0]]]), axis=1)
+    unique, counts = np.unique(edges, axis=0, return_counts=True)
+    return float(np.linalg.norm(vertices[np.unique(unique[counts == 1])] - centre, axis=1).max())
+
+
+@pytest.mark.parametrize("case", ["viewport", "no view"])
+def test_brush_from_selection_is_picks_brush(extension, tmp_path, case):
+    """The operator's brush equals vm.pick's of the same sculpt for the centre, radius and view
+    the docs define, computed here from the selection: the cursor on the selection in the
+    viewport (the screen axes Blender's strokes use), the selection's centre with no 3D view
+    (top)."""
+    import vdm_mitsuba as vm
+
+    report = extension["report"]["selection"][case]
+    assert report["result"] == ["FINISHED"] and report["new_brushes"] == ["Cap pick"] and len(report["new_runs"]) == 1
+    assert report["active"] == "Cap pick" and report["mode"] == "SCULPT"
+    check_brush(report["brush"], "Cap pick", "Cap_pick.exr")
+    tmp = extension["tmp"]
+    vertices, triangles = np.load(tmp / "selection_vertices.npy"), np.load(tmp / "selection_triangles.npy")
+    selected = np.load(tmp / "selection_faces.npy")
+    if case == "viewport":
+        centre, view = np.array(report["cursor"]), (report["right"], report["up"])
+    else:
+        centre, view = selection_centre(vertices, triangles, selected), "top"
+    radius = border_radius(vertices, triangles, selected, centre)
+    expected = vm.pick((vertices, triangles), at=tuple(centre), radius=radius, view=view,
+                       faces=tmp / "selection_faces.npy", resolution=128, up_axis="Z")
+    source = Path(report["brush"]["source"])
+    difference = float(np.abs(read_exr(source) - expected.vdm).max())
+    print(f"Brush from Selection ({case}) vs vm.pick: max difference {difference:.1e} radii, radius {radius:.4g}")
+    assert difference <= 1e-5
+    export_brush(source, tmp_path / "expected.exr", resolution=128)
+    np.testing.assert_array_equal(np.load(tmp / f"selection_{case}_pixels.npy"), read_exr(tmp_path / "expected.exr"))

@@ -1,5 +1,6 @@
-"""vdm-mitsuba for Blender 4.3+: VDM sculpt brushes from the sculpt in front of you, from a prompt
-and from EXR files, and a library of them, in 3D View > Sidebar > VDM.
+"""vdm-mitsuba for Blender 4.3+: VDM sculpt brushes from the sculpt in front of you, from faces
+selected on any mesh, from a prompt and from EXR files, and a library of them, in 3D View >
+Sidebar > VDM.
 
 The add-on holds no heavy dependency: every piece of work is a run of the vdm-mitsuba command
 line (its path in the add-on's preferences) in a folder of its own, in the background

@@ -11,7 +11,7 @@ from pathlib import Path
 import bpy
 from bpy.props import BoolProperty, CollectionProperty, EnumProperty, IntProperty, StringProperty
 
-from . import scene, settings
+from . import scene, selection, settings
 from .runs import Run
 from .scene import UserError
 
@@ -131,14 +131,18 @@ def export_step(exr: str, resolution: int) -> list:
     return ["export", exr, "--out", exr.replace(".exr", "_blender.exr"), "--resolution", str(export_size(resolution))]
 
 
-class VDM_MITSUBA_OT_brush_from_sculpt(RunOperator, bpy.types.Operator):
+class MeshBrushOperator(RunOperator):
+    """A run whose brush is baked off a mesh, at a resolution of its own."""
+
+    resolution: IntProperty(name="Resolution", description="VDM pixels per side", default=512, min=16, max=2048)
+
+
+class VDM_MITSUBA_OT_brush_from_sculpt(MeshBrushOperator, bpy.types.Operator):
     """A VDM brush from the active sculpted mesh (vdm-mitsuba fit)"""
 
     bl_idname = "vdm_mitsuba.brush_from_sculpt"
     bl_label = "Brush from Sculpt"
     bl_options = {"REGISTER"}
-
-    resolution: IntProperty(name="Resolution", description="VDM pixels per side", default=512, min=16, max=2048)
 
     def make_run(self, context):
         obj = scene.sculpt_object(context, "Brush from sculpt")
@@ -149,6 +153,38 @@ class VDM_MITSUBA_OT_brush_from_sculpt(RunOperator, bpy.types.Operator):
                  export_step(exr, self.resolution)]
         description = f"VDM brush of the sculpt {obj.name!r}, made by vdm-mitsuba fit in {folder}."
         return Run(obj.name, folder, steps, brush_finish(obj.name, exr, description, obj.name))
+
+
+class VDM_MITSUBA_OT_brush_from_selection(MeshBrushOperator, bpy.types.Operator):
+    """A VDM brush from the faces selected in Edit Mode, picked off the surface around them
+    (vdm-mitsuba pick): centred at the 3D cursor when it lies on them, seen from this view"""
+
+    bl_idname = "vdm_mitsuba.brush_from_selection"
+    bl_label = "Brush from Selection"
+    bl_options = {"REGISTER"}
+
+    def make_run(self, context):
+        what = "Brush from selection"
+        obj = scene.sculpt_object(context, what)
+        if obj.mode != "EDIT":
+            raise UserError(f"{what}: {obj.name!r} is in {obj.mode.title()} Mode: select the detail's faces "
+                            "in Edit Mode")
+        obj.update_from_editmode()  # the selection as Edit Mode has it
+        region = selection.selected_region(obj, context.scene.cursor.location, what)
+        right, up = selection.view_axes(context)
+        name = f"{obj.name} pick"
+        folder = new_folder(name)
+        scene.export_sculpt(context, obj, folder / "sculpt.ply", polygons=True)
+        (folder / "faces.txt").write_text("".join(f"{face}\n" for face in region.faces))
+        exr = file_stem(name) + ".exr"
+        steps = [["pick", str(folder / "sculpt.ply"), "--at", *(f"{c:.9g}" for c in region.centre),
+                  "--radius", f"{region.radius:.9g}", "--view", ",".join(f"{c:.9g}" for c in (*right, *up)),
+                  "--faces", str(folder / "faces.txt"), "--up-axis", "Z", "--resolution", str(self.resolution),
+                  "--out", exr],
+                 export_step(exr, self.resolution)]
+        description = (f"VDM brush picked by vdm-mitsuba pick off {len(region.faces)} faces of {obj.name!r}, "
+                       f"radius {region.radius:.4g}, in {folder}.")
+        return Run(name, folder, steps, brush_finish(name, exr, description, obj.name))
 
 
 class VDM_MITSUBA_OT_brush_from_text(RunOperator, bpy.types.Operator):
@@ -358,5 +394,5 @@ def poll_weights():
     return 0.3 if WEIGHTS else None
 
 
-CLASSES = (VDM_MITSUBA_OT_brush_from_sculpt, VDM_MITSUBA_OT_brush_from_text, VDM_MITSUBA_OT_import_vdm,
-           VDM_MITSUBA_OT_save_library, VDM_MITSUBA_OT_cancel, VDM_MITSUBA_OT_resume)
+CLASSES = (VDM_MITSUBA_OT_brush_from_sculpt, VDM_MITSUBA_OT_brush_from_selection, VDM_MITSUBA_OT_brush_from_text,
+           VDM_MITSUBA_OT_import_vdm, VDM_MITSUBA_OT_save_library, VDM_MITSUBA_OT_cancel, VDM_MITSUBA_OT_resume)

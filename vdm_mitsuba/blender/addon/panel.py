@@ -1,4 +1,4 @@
-"""3D View > Sidebar > VDM, in object and sculpt mode: the four ways to a brush, and the runs."""
+"""3D View > Sidebar > VDM, in Object, Sculpt and Edit Mode: the five ways to a brush, and the runs."""
 import bpy
 
 from . import operators, settings
@@ -25,13 +25,14 @@ class VDM_MITSUBA_PT_panel(bpy.types.Panel):
 
     @classmethod
     def poll(cls, context):
-        return context.mode in ("OBJECT", "SCULPT")
+        return context.mode in ("OBJECT", "SCULPT", "EDIT_MESH")
 
     def draw(self, context):
         layout, options = self.layout, context.scene.vdm_mitsuba
 
         box = section(layout, "Brush from Sculpt", "SCULPTMODE_HLT", options, "sculpt_resolution")
         box.operator("vdm_mitsuba.brush_from_sculpt").resolution = options.sculpt_resolution
+        box.operator("vdm_mitsuba.brush_from_selection").resolution = options.sculpt_resolution  # in Edit Mode
 
         box = section(layout, "Brush from Text", "FONT_DATA")
         box.prop(options, "prompt", text="")

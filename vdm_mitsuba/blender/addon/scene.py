@@ -31,17 +31,20 @@ def sculpt_object(context, what: str):
     return obj
 
 
-def export_sculpt(context, obj, path) -> None:
-    """Writes ``obj`` as Blender's PLY exporter does: modifiers and transform applied, UVs, Z up."""
+def export_sculpt(context, obj, path, polygons: bool = False) -> None:
+    """Writes ``obj`` as Blender's PLY exporter does: modifiers and transform applied, UVs, Z up;
+    ``polygons``: the mesh's own polygons instead, in Blender's order, without modifiers and UVs
+    (a face's index in the file is its index in Blender, for ``pick --faces``)."""
     with mode(context, obj, "OBJECT"):
         selected = [o for o in context.view_layer.objects if o.select_get()]
         for other in selected:
             other.select_set(False)
         obj.select_set(True)
         try:
-            bpy.ops.wm.ply_export(filepath=str(path), export_selected_objects=True, apply_modifiers=True,
-                                  export_uv=True, export_normals=False, export_colors="NONE",
-                                  export_triangulated_mesh=True, forward_axis="Y", up_axis="Z", ascii_format=False)
+            bpy.ops.wm.ply_export(filepath=str(path), export_selected_objects=True, apply_modifiers=not polygons,
+                                  export_uv=not polygons, export_normals=False, export_colors="NONE",
+                                  export_triangulated_mesh=not polygons, forward_axis="Y", up_axis="Z",
+                                  ascii_format=False)
         finally:
             obj.select_set(False)
             for other in selected:
