@@ -70,6 +70,20 @@ def test_zip_holds_the_add_on_and_the_brush_settings(tmp_path):
     assert 'license = ["SPDX:GPL-3.0-or-later"]' in manifest
 
 
+def test_the_add_on_imports_only_bpy_numpy_and_the_standard_library():
+    """Blender's Python has none of this package's dependencies (bpy 5.0's own venv, numpy<2)."""
+    import ast
+    import sys
+
+    for module in sorted((ROOT / "vdm_mitsuba" / "blender" / "addon").glob("*.py")):
+        for node in ast.walk(ast.parse(module.read_text())):
+            if isinstance(node, ast.Import | ast.ImportFrom) and not getattr(node, "level", 0):
+                names = [node.module] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names]
+                for name in names:
+                    top = name.split(".")[0]
+                    assert top in ("bpy", "numpy") or top in sys.stdlib_module_names, (module.name, name)
+
+
 def test_installed_with_blenders_installer(extension):
     report = extension["report"]
     assert report["install"] == ["FINISHED"] and report["panel"]
