@@ -325,11 +325,15 @@ def pick_from_config(config: RunConfig, outputs: RunFolder, inputs=None) -> Brus
     return brush
 
 
+PICK_PREVIEW = 256  # VDM pixels the preview renders at most: a 512 px grid's 12 views take 4x as long
+
+
 def _save_pick(brush: Brush, outputs: RunFolder) -> None:
     """The brush, its TOML and its preview; the preview rendered first, so a failure writes nothing."""
     from .files import write_png
+    from .vdm import resample
 
-    sheet = brush.preview()
+    sheet = Brush(resample(brush.vdm, min(brush.resolution, PICK_PREVIEW))).preview()
     brush.save(outputs.vdm, half=outputs.half)
     write_png(outputs.preview, sheet)
 

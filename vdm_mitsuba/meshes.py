@@ -122,6 +122,18 @@ def triangle_edges(faces: np.ndarray) -> np.ndarray:
     return np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
 
 
+def edge_counts(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(E, 2) int64 the undirected sides of triangles (F, 3), smaller index first, sorted, and (E,)
+    how many triangles have each (1 on a boundary). One integer key a side: np.unique over rows
+    sorts far slower."""
+    sides = np.sort(triangle_edges(faces), axis=1)
+    if not len(sides):
+        return sides, np.zeros(0, np.int64)
+    keys = sides[:, 0] * (int(sides[:, 1].max()) + 1) + sides[:, 1]
+    _, first, count = np.unique(keys, return_index=True, return_counts=True)
+    return sides[first], count
+
+
 def weld(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The mesh with coincident vertices merged and unused ones dropped: (V', 3) vertices, (F, 3)
     int64 faces and (V,) int64 the welded index of each vertex given (-1 for an unused one).

@@ -80,11 +80,10 @@ class Frame:
 
 def border_vertices(faces: np.ndarray) -> np.ndarray:
     """Indices of the vertices on an edge that only one triangle has (the mesh's boundary)."""
-    from ..meshes import triangle_edges
+    from ..meshes import edge_counts
 
-    edges = np.sort(triangle_edges(faces), axis=1)
-    unique, count = np.unique(edges, axis=0, return_counts=True)
-    return np.unique(unique[count == 1])
+    edges, count = edge_counts(faces)
+    return np.unique(edges[count == 1])
 
 
 def read_frame(name: str, vertices: np.ndarray, faces: np.ndarray, up_axis: str = "auto") -> Frame:

@@ -16,6 +16,9 @@ import numpy as np
 
 DEGREE = 4  # of the polynomial beside the thin-plate kernel
 HELD_OUT = 1.25  # radii: the band's inner part, on which the fills solved from the rest are compared
+# The grid a map reads the fill from: over the region's plane with a margin (radii), 97 samples a
+# side (0.025 radii apart: cubic convolution is then within 1e-5 radii of a host's curvature).
+GRID_EXTENT, GRID_COUNT = 1.2, 97
 
 
 def monomials(points: np.ndarray, degree: int = DEGREE, derivative: int | None = None) -> np.ndarray:
@@ -30,14 +33,15 @@ def monomials(points: np.ndarray, degree: int = DEGREE, derivative: int | None =
     return np.concatenate([j * x ** i * y ** max(j - 1, 0) for i, j in powers], axis=1)
 
 
-def thin_plate_kernel(a: np.ndarray, b: np.ndarray, gradient: bool = False):
-    """(A, B) phi(r) = r^2 log r between points a (A, 2) and b (B, 2), 0 where they meet; with
-    ``gradient``, also (A, B, 2) its gradient in a, (a - b) (2 log r + 1)."""
-    offset = a[:, None, :] - b[None, :, :]
-    r2 = (offset ** 2).sum(axis=-1)
-    log = np.log(np.where(r2 > 0, r2, 1.0))  # log r^2, 0 where r = 0
-    kernel = 0.5 * r2 * log
-    return (kernel, offset * (log + 1)[..., None]) if gradient else kernel
+def squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(A, B) |a_i - b_j|^2 of points a (A, 2) and b (B, 2), as |a|^2 + |b|^2 - 2 a.b (no (A, B, 2) array)."""
+    return np.maximum((a * a).sum(axis=1)[:, None] + (b * b).sum(axis=1)[None, :] - 2 * a @ b.T, 0.0)
+
+
+def thin_plate_kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(A, B) phi(r) = r^2 log r between points a (A, 2) and b (B, 2), 0 where they meet."""
+    r2 = squared_distances(a, b)
+    return 0.5 * r2 * np.log(np.where(r2 > 0, r2, 1.0))
 
 
 def thin_plate(points: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -125,23 +129,81 @@ class HeightFill(NamedTuple):
         left = heights if surface is None else heights - quadric_heights(surface, points)
         return cls(surface, points, thin_plate(points, left))
 
-    def at(self, points: np.ndarray, gradient: bool = False, chunk: int = 4096):
-        """(N,) the heights at points (N, 2), ``chunk`` rows at a time; with ``gradient``, also
-        their (N, 2) gradient."""
+    def at(self, points: np.ndarray, gradient: bool = False):
+        """(N,) the heights at points (N, 2); with ``gradient``, also their (N, 2) gradient."""
+        return self.plus_quadric(points, gradient, self.spline_at(points, gradient))
+
+    def spline_at(self, points: np.ndarray, gradient: bool = False, chunk: int = 4096):
+        """The spline's part of ``at``, ``chunk`` points at a time. Its gradient in p is
+        sum_i w_i (p - p_i)(log |p - p_i|^2 + 1) plus the polynomial's."""
         weights, polynomial = self.spline
         heights, slopes = np.zeros(len(points)), np.zeros((len(points), 2))
         for k in range(0, len(points), chunk):
             part = points[k:k + chunk]
-            kernel = thin_plate_kernel(part, self.points, gradient)
+            r2 = squared_distances(part, self.points)
+            log = np.log(np.where(r2 > 0, r2, 1.0))
+            heights[k:k + chunk] = (0.5 * r2 * log) @ weights + monomials(part) @ polynomial
             if gradient:
-                kernel, kernel_gradient = kernel
-                slopes[k:k + chunk] = np.einsum("abd,b->ad", kernel_gradient, weights) + np.stack(
-                    [monomials(part, derivative=axis) @ polynomial for axis in (0, 1)], axis=1)
-            heights[k:k + chunk] = kernel @ weights + monomials(part) @ polynomial
-        if self.quadric is not None:
-            surface = quadric_heights(self.quadric, points, gradient)
-            heights, slopes = (heights + surface[0], slopes + surface[1]) if gradient else (heights + surface, slopes)
+                log += 1.0
+                log[r2 == 0] = 0.0  # the kernel is flat at its centre
+                polynomial_slopes = np.stack([monomials(part, derivative=axis) @ polynomial for axis in (0, 1)], 1)
+                slopes[k:k + chunk] = (part * (log @ weights)[:, None] - log @ (weights[:, None] * self.points)
+                                       + polynomial_slopes)
         return (heights, slopes) if gradient else heights
+
+    def plus_quadric(self, points: np.ndarray, gradient: bool, spline):
+        if self.quadric is None:
+            return spline
+        surface = quadric_heights(self.quadric, points, gradient)
+        return (spline[0] + surface[0], spline[1] + surface[1]) if gradient else spline + surface
+
+    def sampled(self, extent: float = GRID_EXTENT, count: int = GRID_COUNT) -> "SampledHeights":
+        """The fill with its spline sampled on a grid over [-extent, extent]^2, for the many
+        evaluations of a map (the quadric, cheap, stays exact)."""
+        axis = np.linspace(-extent, extent, count)
+        x, y = np.meshgrid(axis, axis, indexing="ij")
+        values = self.spline_at(np.stack([x.ravel(), y.ravel()], axis=1)).reshape(count, count)
+        return SampledHeights(self, values, extent)
+
+
+class SampledHeights(NamedTuple):
+    """A fill whose spline is read from a (C, C) grid over [-extent, extent]^2 (``values[i, j]``
+    at x_i, y_j) by cubic convolution (Keys 1981, a = -1/2: C1, exact on quadratics)."""
+
+    fill: HeightFill
+    values: np.ndarray
+    extent: float
+
+    def at(self, points: np.ndarray, gradient: bool = False):
+        """(N,) the heights at points (N, 2) and, with ``gradient``, their (N, 2) gradient; a point
+        past the grid reads its edge cell's cubic."""
+        count = len(self.values)
+        spacing = 2 * self.extent / (count - 1)
+        cell = (points + self.extent) / spacing
+        corner = np.clip(np.floor(cell).astype(np.int64), 1, count - 3)
+        t = cell - corner  # (N, 2)
+        weights = _keys_weights(t)  # (N, 2, 4) along x and y
+        ix = corner[:, 0:1] + np.arange(-1, 3)  # (N, 4)
+        iy = corner[:, 1:2] + np.arange(-1, 3)
+        patch = self.values[ix[:, :, None], iy[:, None, :]]  # (N, 4, 4)
+        spline = np.einsum("na,nab,nb->n", weights[:, 0], patch, weights[:, 1])
+        if gradient:
+            slopes = _keys_slopes(t)
+            spline = spline, np.stack([np.einsum("na,nab,nb->n", slopes[:, 0], patch, weights[:, 1]),
+                                       np.einsum("na,nab,nb->n", weights[:, 0], patch, slopes[:, 1])], 1) / spacing
+        return self.fill.plus_quadric(points, gradient, spline)
+
+
+def _keys_weights(t: np.ndarray) -> np.ndarray:
+    """(..., 4) Keys' cubic convolution weights of the samples at -1, 0, 1, 2 for offsets t in [0, 1)."""
+    t2, t3 = t * t, t * t * t
+    return np.stack([-t3 + 2 * t2 - t, 3 * t3 - 5 * t2 + 2, -3 * t3 + 4 * t2 + t, t3 - t2], axis=-1) / 2
+
+
+def _keys_slopes(t: np.ndarray) -> np.ndarray:
+    """(..., 4) the weights' derivatives in t."""
+    t2 = t * t
+    return np.stack([-3 * t2 + 4 * t - 1, 9 * t2 - 10 * t, -9 * t2 + 8 * t + 1, 3 * t2 - 2 * t], axis=-1) / 2
 
 
 def choose_quadric(points: np.ndarray, heights: np.ndarray) -> bool:

@@ -17,18 +17,18 @@ import numpy as np
 from ..errors import InputError
 from ..stamp import NORMAL_RADIUS_FACTOR, area_normal, vertex_normals
 from .bake import UVError, signed_areas
-from .heights import HeightFill, choose_quadric
+from .heights import GRID_COUNT, HeightFill, choose_quadric
 from .mapping import uniform_laplacian
 
 BAND = 1.7  # radii: the band of surface the fill continues reaches this far from the centre
-SAMPLES = 600  # band vertices the fill passes through at most: all of the ring, the rest by index stride
+SAMPLES = 400  # band vertices the fill passes through at most: all of the ring, the rest by index stride
 # A band vertex whose normal turns further than 60 degrees from the brush normal is left out of
 # the fill: where the host curves away, heights over the plane stop being a function.
 FACING = 0.5
 ITERATIONS = 6  # of map, fill and normal, at most
-SETTLED = 1e-10  # the normal has settled when it moves less than this (radians)
+SETTLED = 1e-8  # the normal has settled when it moves less than this (radians)
 MAP_STEPS = 10  # Gauss-Newton steps of the map onto the host, at most
-MAP_SETTLED = 1e-7  # radii: the map has settled when no vertex moves further
+MAP_SETTLED = 1e-6  # radii: the map has settled when no vertex moves further
 
 
 class Host(NamedTuple):
@@ -57,81 +57,67 @@ def band_samples(band: np.ndarray, ring: np.ndarray, normals: np.ndarray, normal
 class RegionMap:
     """The uniform harmonic map of a region's graph onto a height field h over the brush plane, its
     ring held: the places p (N, 2) minimising the sum over edges of |P(p_i) - P(p_j)|^2, P(p) =
-    (p, h(p)), by Gauss-Newton (P linearised at each vertex: P(p + d) = P(p) + J d, J = [I; grad h]),
-    from the map onto the flat plane (one solve of the uniform Laplacian's inner block)."""
+    (p, h(p)), by Gauss-Newton (P linearised at each vertex, P(p + d) = P(p) + J d, J = [I; grad h]),
+    from the map onto the flat plane. Each step solves (I2 x L + G^T L G) d = -(L P_xy + G L P_z)
+    over the inner vertices (L the uniform Laplacian's inner block, G the slopes) by conjugate
+    gradients, preconditioned by L's factor, which is made once."""
 
     def __init__(self, edges: np.ndarray, ring: np.ndarray):
         """edges : (E, 2) the region's polygon edges.  ring : (N,) bool the vertices held."""
-        self.edges = np.unique(np.sort(np.asarray(edges, np.int64), axis=1), axis=0)
+        from scipy.sparse.linalg import splu
+
         self.ring, self.inner = ring, ~ring
-        self.unknown = np.full(len(ring), -1)
-        self.unknown[self.inner] = np.arange(int(self.inner.sum()))
-        self.laplacian = uniform_laplacian(self.edges, len(ring))
+        self.laplacian = uniform_laplacian(edges, len(ring))
+        rows = self.laplacian[self.inner]
+        self.inner_laplacian = rows[:, self.inner].tocsc()
+        self.held = rows[:, ring]
+        self.factor = splu(self.inner_laplacian)
 
     def flat(self, ring_plane: np.ndarray) -> np.ndarray:
-        """(N, 2) the map onto the plane itself, the ring at ``ring_plane`` (K, 2): each inner vertex at
-        the mean of its neighbours, L_ii p_i = -L_ib p_b."""
-        from scipy.sparse.linalg import spsolve
-
-        rows = self.laplacian[self.inner]
+        """(N, 2) the map onto the plane itself, the ring at ``ring_plane`` (K, 2): each inner vertex
+        at the mean of its neighbours, L_ii p_i = -L_ib p_b."""
         plane = np.zeros((len(self.ring), 2))
         plane[self.ring] = ring_plane
-        plane[self.inner] = spsolve(rows[:, self.inner].tocsc(), -(rows[:, self.ring] @ ring_plane)).reshape(-1, 2)
+        plane[self.inner] = self.factor.solve(-(self.held @ ring_plane))
         return plane
 
     def onto(self, plane: np.ndarray, ring_height: np.ndarray, fill: HeightFill) -> tuple[np.ndarray, np.ndarray]:
-        """The places (N, 2) and heights (N,) of the map onto ``fill``'s heights, from ``plane`` (N, 2)
-        (its ring where it is held), the ring's heights ``ring_height`` (K,)."""
-        plane, height, slope = plane.copy(), np.zeros(len(self.ring)), np.zeros((len(self.ring), 2))
+        """The places (N, 2) and heights (N,) of the map onto ``fill``'s heights (read from its grid,
+        HeightFill.sampled, when that has fewer points than the region; exactly at the places found),
+        from ``plane`` (N, 2) (its ring where
+        it is held), the ring's heights ``ring_height`` (K,)."""
+        sampled = fill.sampled() if self.inner.sum() > GRID_COUNT ** 2 else fill  # a grid when it is fewer points
+        plane, height = plane.copy(), np.zeros(len(self.ring))
         height[self.ring] = ring_height
-        energy = None
         for _ in range(MAP_STEPS):
-            height[self.inner], slope[self.inner] = fill.at(plane[self.inner], gradient=True)  # the ring's: held
-            points = np.concatenate([plane, height[:, None]], axis=1)
-            energy = energy if energy is not None else self._energy(points)
-            step = self._step(points, slope)
-            for scale in 0.5 ** np.arange(8):  # the longest step that lowers the energy
-                trial = plane.copy()
-                trial[self.inner] += scale * step
-                trial_height = height.copy()
-                trial_height[self.inner] = fill.at(trial[self.inner])
-                trial_energy = self._energy(np.concatenate([trial, trial_height[:, None]], axis=1))
-                if trial_energy <= energy:
-                    break
-            else:
-                break
-            plane, height, energy = trial, trial_height, trial_energy
-            if scale * np.abs(step).max() < MAP_SETTLED:
+            height[self.inner], slope = sampled.at(plane[self.inner], gradient=True)
+            step = self._step(plane, height, slope)
+            plane[self.inner] += step
+            if np.abs(step).max() < MAP_SETTLED:
                 break
         height[self.inner] = fill.at(plane[self.inner])
         return plane, height
 
-    def _energy(self, points: np.ndarray) -> float:
-        return float(((points[self.edges[:, 0]] - points[self.edges[:, 1]]) ** 2).sum())
+    def _step(self, plane: np.ndarray, height: np.ndarray, slope: np.ndarray) -> np.ndarray:
+        """(I, 2) the Gauss-Newton step of the inner vertices, their slopes ``slope`` (I, 2)."""
+        from scipy.sparse.linalg import LinearOperator, cg
 
-    def _step(self, points: np.ndarray, slope: np.ndarray) -> np.ndarray:
-        """(I, 2) the Gauss-Newton step of the inner vertices: sum over edges of J_a^T J_b blocks
-        (J^T J = I + g_a g_b^T) against -J^T (P_i - P_j)."""
-        import scipy.sparse as sp
-        from scipy.sparse.linalg import spsolve
+        count = len(slope)
+        laplacian = self.inner_laplacian
 
-        a, b = self.edges[:, 0], self.edges[:, 1]
-        residual = points[a] - points[b]  # (E, 3)
-        rows, cols, values = [], [], []
-        right = np.zeros((len(self.ring), 2))
-        for first, second, sign in ((a, a, 1.0), (b, b, 1.0), (a, b, -1.0), (b, a, -1.0)):
-            for k in range(2):
-                for m in range(2):
-                    rows.append(2 * first + k)
-                    cols.append(2 * second + m)
-                    values.append(sign * ((k == m) + slope[first, k] * slope[second, m]))
-        for vertex, sign in ((a, -1.0), (b, 1.0)):
-            np.add.at(right, vertex, sign * (residual[:, :2] + slope[vertex] * residual[:, 2:]))
-        count = 2 * len(self.ring)
-        normal = sp.csr_matrix((np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))),
-                               shape=(count, count))
-        keep = np.flatnonzero(np.repeat(self.inner, 2))
-        return spsolve(normal[keep][:, keep].tocsc(), right.ravel()[keep]).reshape(-1, 2)
+        def normal(d):
+            d = d.reshape(count, 2)
+            return (laplacian @ d + slope * (laplacian @ (slope * d).sum(axis=1))[:, None]).ravel()
+
+        def preconditioner(r):
+            return self.factor.solve(r.reshape(count, 2)).ravel()
+
+        full = self.laplacian @ np.concatenate([plane, height[:, None]], axis=1)
+        right = -(full[self.inner, :2] + slope * full[self.inner, 2:])
+        shape = (2 * count, 2 * count)
+        step, _ = cg(LinearOperator(shape, normal), right.ravel(), rtol=1e-8, atol=0.0,
+                     M=LinearOperator(shape, preconditioner))
+        return step.reshape(count, 2)
 
 
 def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, ring: np.ndarray, band: np.ndarray,

@@ -10,6 +10,7 @@ bake closer to the mesh (max distance) than cotangent weights or a SLIM refineme
 """
 import numpy as np
 
+from ..meshes import edge_counts
 from .bake import UVError, signed_areas
 from .frame import FLAT
 
@@ -48,8 +49,7 @@ def topology_problem(faces: np.ndarray, subject: str, hole: str) -> str | None:
         return f"{subject} is closed (no boundary loop)"
     if len(loops) > 1:
         return f"{subject} has {len(loops)} boundary loops ({hole})"
-    edges = np.unique(np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1), axis=0)
-    euler = len(used) - len(edges) + len(faces)
+    euler = len(used) - len(edge_counts(faces)[0]) + len(faces)
     if euler != 1:
         return f"{subject} has {(1 - euler) // 2 or 1} handle{'s' * (euler < -1)} (a tunnel through it)"
     return None

@@ -17,6 +17,7 @@ estimate when not (vdm_mitsuba.fitting.host). In phases:
 5. the report: the frame in a line, the host's sag, the map's worst stretch, the distance of the
    baked brush to the region.
 """
+import warnings
 from pathlib import Path
 from typing import NamedTuple
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from ..config import PickConfig, view_vectors
 from ..errors import InputError
-from ..meshes import MeshFile, mesh_from_arrays, read_mesh_file, triangle_edges, weld
+from ..meshes import MeshFile, edge_counts, mesh_from_arrays, read_mesh_file, triangle_edges, weld
 from ..stamp import NORMAL_RADIUS_FACTOR, VIEWS, area_normal, brush_frame, vertex_normals
 from ..vdm import zero_border
 from .bake import UVError, bake_points, points_to_vdm, signed_areas
@@ -34,7 +35,7 @@ from .mapping import topology_problem, worst_stretch
 
 # Blender's OBJ exporter writes Y up (as ZBrush's and 3D-Coat's do), its PLY exporter Z up (SPEC section 6).
 AUTO_UP = {".obj": "Y"}
-DISTANCE_SAMPLES = 1 << 16  # covered pixels the reported distance measures at most, by stride
+DISTANCE_SAMPLES = 1 << 14  # points each way the reported distance measures at most, by stride
 
 
 class PickInputs(NamedTuple):
@@ -118,7 +119,9 @@ def _read_faces(array, path: str, mesh: MeshFile) -> np.ndarray:
     name = path or "faces"
     if array is None:
         try:
-            array = np.load(path) if path.lower().endswith(".npy") else np.loadtxt(path, dtype=np.int64, ndmin=1)
+            with warnings.catch_warnings():  # an empty file is refused below, in words of its own
+                warnings.simplefilter("ignore")
+                array = np.load(path) if path.lower().endswith(".npy") else np.loadtxt(path, dtype=np.int64, ndmin=1)
         except (OSError, ValueError) as err:
             raise InputError(f"faces {name}: expected face indices, one a line, or a .npy array ({err})",
                              "faces") from None
@@ -181,23 +184,22 @@ def selected_region(faces: np.ndarray, selected: np.ndarray) -> Region:
     """The selected triangles (``selected`` (F,) bool), their border vertices the ring."""
     chosen = np.flatnonzero(selected)
     vertices = np.unique(faces[chosen])
-    edges = np.sort(triangle_edges(faces[chosen]), axis=1)
-    unique, count = np.unique(edges, axis=0, return_counts=True)
-    return Region(chosen, vertices, np.isin(vertices, unique[count == 1]))
+    edges, count = edge_counts(faces[chosen])
+    return Region(chosen, vertices, np.isin(vertices, edges[count == 1]))
 
 
 def check_region(region: Region, faces: np.ndarray, border: np.ndarray, rest_known: bool, config: PickConfig) -> None:
     """InputError unless the region is a disk and, with the host to estimate, has the surface
     around it: selected faces in several pieces, a hole or a handle inside, the mesh's own border."""
     if config.faces:
-        subject, keyword = f"faces {config.faces}: the selected faces", "faces"
+        subject, keyword = f"faces {config.faces}: the selection", "faces"
     else:
         subject, keyword = f"radius = {config.radius:g}: the region around at {_words(config.at)}", "radius"
     problem = topology_problem(faces[region.faces], subject, "a hole inside")
     if problem is not None:
         raise InputError(f"{problem}; expected a disk of surface (one piece, no hole, no handle)", keyword)
     if not rest_known and border[region.vertices].any():
-        raise InputError(f"{subject} reach{'' if config.faces else 'es'} the mesh's own border, which leaves no band "
+        raise InputError(f"{subject} reaches the mesh's own border, which leaves no band "
                          "of surface around it to estimate the host at rest from; pass base=REST (the mesh before "
                          "the detail) or a smaller radius", keyword)
 
@@ -251,6 +253,9 @@ def estimated_host(positions: np.ndarray, mesh_faces: np.ndarray, edges: np.ndar
     band = band_of(positions, mesh_faces, region)
     band_ring = np.isin(np.flatnonzero(band), region.vertices[region.ring])
     normals = vertex_normals(positions, mesh_faces[band[mesh_faces].all(axis=1)])[band]
+    facing = normals.sum(axis=0)
+    if (normals[band_ring] @ facing <= 0).any():  # the ring at rest turns away from the band's own normal
+        raise InputError(fold, "radius")
     try:
         host = estimate_host(positions[region.vertices], faces, edges, region.ring, positions[band], band_ring,
                              normals, frame_of)
@@ -321,14 +326,21 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
     # 5. the report
     from ..grid import grid_faces, vdm_to_vertices
 
-    covered = np.zeros(config.resolution ** 2, bool)
-    covered[pixel[::max(1, -(-len(pixel) // DISTANCE_SAMPLES))]] = True
+    measured = np.zeros(config.resolution ** 2, bool)
+    measured[_every(pixel)] = True
+    inner = np.zeros(len(region.vertices), bool)
+    inner[_every(np.flatnonzero(~region.ring))] = True
     distance = symmetric_surface_distance((vdm_to_vertices(vdm), grid_faces(config.resolution)),
-                                          (flattened, sub_faces), covered, ~region.ring)
+                                          (flattened, sub_faces), measured, inner)
     line = frame_line(centre, radius, host.frame, view, up_axis)
     return Picked(vdm, host.frame, view, up_axis, line, "estimated" if rest is None else "base",
                   float(np.abs(host.height).max()), worst_stretch(flattened, sub_faces, uvs),
                   {"mean": distance["mean"], "max": distance["max"]})
+
+
+def _every(indices: np.ndarray) -> np.ndarray:
+    """``indices`` thinned by a stride to DISTANCE_SAMPLES at most."""
+    return indices[::max(1, -(-len(indices) // DISTANCE_SAMPLES))]
 
 
 def frame_line(centre: np.ndarray, radius: float, frame: np.ndarray, view: str, up_axis: str) -> str:
