@@ -300,6 +300,9 @@ def brush_from_selection(out: Path) -> dict:
     select(np.arange(len(obj.data.polygons)))  # the whole cap: no surface around it for the host
     report["bad"]["refused by pick"] = attempt(ops.brush_from_selection, resolution=128, wait=True)
     select(selected)
+    obj.modifiers.new("Subdivision", "SUBSURF")
+    report["bad"]["modifier"] = attempt(ops.brush_from_selection, resolution=128, wait=True)
+    obj.modifiers.remove(obj.modifiers["Subdivision"])
     window, area, region = blender_dab.viewport()
     nearest = selected[np.argmin(np.linalg.norm(rest[triangles[selected]].mean(axis=1) - location, axis=1))]
     cases = {"viewport": (world[triangles[nearest]].mean(axis=0), {"window": window, "area": area, "region": region}),

@@ -21,6 +21,7 @@ from vdm_mitsuba.export import export_brush
 from vdm_mitsuba.files import read_exr, write_exr
 from vdm_mitsuba.guidance.defaults import DEFAULT_MODEL, NEGATIVE_PROMPT
 from vdm_mitsuba.initial import load_mask, spike_vdm
+from vdm_mitsuba.meshes import read_mesh_file
 from vdm_mitsuba.stamp import Dab, builtin_mesh, stamp
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -268,7 +269,9 @@ SELECTION_BAD = {
     "nothing selected": "Brush from selection: no face of 'Cap' is selected: select the detail's faces in Edit Mode",
     "closed": "Brush from selection: the selected faces of 'Icosphere' have no border (a closed surface): select a "
               "patch of the surface around the detail",
-    "refused by pick": "vdm-mitsuba pick: error: --faces faces.txt: the selected faces reach the mesh's own border",
+    "modifier": "Brush from selection: 'Cap' has modifiers (Subdivision): apply them first, since the selection "
+                "names the mesh's own faces",
+    "refused by pick": "vdm-mitsuba pick: error: --faces faces.txt: the selection reaches the mesh's own border",
 }
 
 
@@ -325,9 +328,14 @@ def test_brush_from_selection_is_picks_brush(extension, tmp_path, case):
     else:
         centre, view = selection_centre(vertices, triangles, selected), "top"
     radius = border_radius(vertices, triangles, selected, centre)
-    expected = vm.pick((vertices, triangles), at=tuple(centre), radius=radius, view=view,
-                       faces=tmp / "selection_faces.npy", resolution=128, up_axis="Z")
     source = Path(report["brush"]["source"])
+    # the sculpt the run exported: the mesh's own vertices and faces, in world coordinates; picked
+    # from that file here too, since its float32 positions are Blender's own rounding of the transform
+    exported = read_mesh_file(source.with_name("sculpt.ply"))
+    np.testing.assert_array_equal(exported.faces, triangles)
+    np.testing.assert_allclose(exported.vertices, vertices, rtol=0, atol=1e-5)
+    expected = vm.pick(source.with_name("sculpt.ply"), at=tuple(centre), radius=radius, view=view,
+                       faces=tmp / "selection_faces.npy", resolution=128, up_axis="Z")
     difference = float(np.abs(read_exr(source) - expected.vdm).max())
     print(f"Brush from Selection ({case}) vs vm.pick: max difference {difference:.1e} radii, radius {radius:.4g}")
     assert difference <= 1e-5

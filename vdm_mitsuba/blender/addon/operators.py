@@ -169,6 +169,10 @@ class VDM_MITSUBA_OT_brush_from_selection(MeshBrushOperator, bpy.types.Operator)
         if obj.mode != "EDIT":
             raise UserError(f"{what}: {obj.name!r} is in {obj.mode.title()} Mode: select the detail's faces "
                             "in Edit Mode")
+        shown = [m.name for m in obj.modifiers if m.show_viewport]
+        if shown:  # the sculpt would not be what is seen: the file holds the mesh's own polygons
+            raise UserError(f"{what}: {obj.name!r} has modifiers ({', '.join(shown)}): apply them first, since the "
+                            "selection names the mesh's own faces")
         obj.update_from_editmode()  # the selection as Edit Mode has it
         region = selection.selected_region(obj, context.scene.cursor.location, what)
         right, up = selection.view_axes(context)
