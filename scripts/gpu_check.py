@@ -132,7 +132,6 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     sys.path.insert(0, str(REPO / "scripts"))
     from vdm_mitsuba.backend import check_device, configure_llvm
-    from vdm_mitsuba.cli.args import flag_message
     from vdm_mitsuba.doctor import as_json, findings
     from vdm_mitsuba.errors import exit_status
 
@@ -150,7 +149,7 @@ def main(argv=None) -> int:
         print(json.dumps(report, indent=2))
         return 0
 
-    return exit_status("gpu_check", work, "rerun it", "nothing was recorded", flag_message)
+    return exit_status("gpu_check", work, "rerun it", "nothing was recorded", parser)
 
 
 if __name__ == "__main__":

@@ -26,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from vdm_mitsuba.cli.args import flag_message
 from vdm_mitsuba.config import run_options
 from vdm_mitsuba.errors import InputError, exit_status
 from vdm_mitsuba.progress import quiet_libraries
 from vdm_mitsuba.runs.batch import entry_configs, run_batch
 from vdm_mitsuba.runs.prompt_file import parse_prompts, read_lines
+from vdm_mitsuba.wording import Words, named
 
 REPO = Path(__file__).resolve().parent.parent
 SUITE = REPO / "scenes" / "suite"
@@ -65,7 +65,7 @@ def read_prompts(path) -> tuple[list, list[str]]:
     return [replace(e, name=f"{k:02d}_{e.name}") for k, e in enumerate(entries, 1)], categories
 
 
-def parse_args(argv):
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=REPO / "out" / "paper_suite",
                         help="output folder (made if missing)")
@@ -80,7 +80,7 @@ def parse_args(argv):
     parser.add_argument("--view-size", type=int, default=224, help="pixels of the 12 shaded views CLIP scores")
     parser.add_argument("--snapshot-every", type=int, default=0, help="checkpoint (and snapshot) every K iterations")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
-    return parser.parse_args(argv)
+    return parser
 
 
 def run(args) -> int:
@@ -91,7 +91,7 @@ def run(args) -> int:
     from vdm_mitsuba.progress import BrushBars
 
     if args.view_size < 16:
-        raise InputError(f"--view-size {args.view_size}: expected at least 16 pixels")
+        raise InputError(Words(named("view_size", args.view_size), ": expected at least 16 pixels"))
     entries, categories = read_prompts(args.prompts)
     options = {keyword: getattr(args, keyword) for keyword in SUITE_OPTIONS}
     entry_configs(entries, **options)  # bad settings fail before the output folder is made
@@ -162,10 +162,11 @@ def preview_tile(png: Path) -> np.ndarray:
 
 def main(argv=None) -> int:
     quiet_libraries()
-    args = parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     return exit_status("paper_suite.py", lambda: run(args),
                        "rerun the same command to continue (finished brushes are kept)",
-                       "finished brushes and their rows are kept", flag_message)  # its flags are generate's
+                       "finished brushes and their rows are kept", parser)  # errors name its flags
 
 
 if __name__ == "__main__":

@@ -87,15 +87,21 @@ def test_a_recorded_thread_count_must_be_one(tmp_path):
 
 
 def test_the_cli_names_the_flag_of_every_keyword():
-    from vdm_mitsuba.cli.args import flag_message
+    """A config field's error, as generate's and fit's own parsers name it."""
+    from vdm_mitsuba.cli import build_parser, command_parsers
+    from vdm_mitsuba.errors import flag_names
 
+    parsers = command_parsers(build_parser())
     for command in ("generate", "fit"):
         for option in run_options(command):
-            err = vm.InputError(f"{option.keyword} = 0: expected something", option.keyword)
-            assert flag_message(err) == f"{option.flag} 0: expected something"
-    assert flag_message(vm.InputError("lam = -1.0: expected a non-negative number", "lam")) == \
-        "--lambda -1.0: expected a non-negative number"
-    assert flag_message(vm.InputError("a file: no such file")) == "a file: no such file"
+            err = vm.InputError.bad_value(option.keyword, 0, "something")
+            assert err.worded(flag_names(parsers[command])) == f"{option.flag} 0: expected something"
+    with pytest.raises(vm.InputError) as raised:
+        cfg.OptimConfig(lam=-1.0)
+    assert str(raised.value) == "lam = -1.0: expected a non-negative number"
+    assert raised.value.worded(flag_names(parsers["fit"])) == "--lambda -1.0: expected a non-negative number"
+    assert (raised.value.keyword, raised.value.value, raised.value.expected) == ("lam", -1.0, "a non-negative number")
+    assert vm.InputError("a file: no such file").worded(flag_names(parsers["fit"])) == "a file: no such file"
 
 
 def test_toml_round_trip_of_every_field_with_hard_prompts(tmp_path):

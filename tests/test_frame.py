@@ -2,9 +2,8 @@
 import numpy as np
 import pytest
 
-from vdm_mitsuba.cli import main
-from vdm_mitsuba.cli.args import flag_hints
-from vdm_mitsuba.errors import InputError
+from vdm_mitsuba.cli import build_parser, command_parsers, main
+from vdm_mitsuba.errors import InputError, flag_names
 from vdm_mitsuba.files import read_exr
 from vdm_mitsuba.fitting.frame import UP_AXES, read_frame, rotation
 from vdm_mitsuba.fitting.targets import target_from_arrays
@@ -57,7 +56,8 @@ def test_a_named_up_axis_wins_and_a_brush_frame_keeps_the_file():
     flipped = exported(vertices, "NEGATIVE_Y", 1, (0, 0, 0))
     line = read_frame("m.ply", flipped, faces, "NEGATIVE_Y").line
     assert line.startswith("-Y-up mesh (up_axis='NEGATIVE_Y'), 2 units wide")
-    assert flag_hints(line).startswith("-Y-up mesh (--up-axis NEGATIVE_Y), 2 units wide")  # as fit prints it
+    fit_flags = flag_names(command_parsers(build_parser())["fit"])
+    assert line.worded(fit_flags).startswith("-Y-up mesh (--up-axis NEGATIVE_Y), 2 units wide")  # as fit prints it
     from vdm_mitsuba.config import FitConfig
 
     kept = target_from_arrays((vertices, faces), "m", FitConfig(mesh_frame="brush"))
@@ -67,6 +67,8 @@ def test_a_named_up_axis_wins_and_a_brush_frame_keeps_the_file():
                                 FitConfig(mesh_frame="brush", up_axis="Y"))
     assert np.abs(turned.vertices - vertices).max() < 1e-6
     assert turned.frame.line == "read as brush space turned from Y up (mesh_frame='brush' up_axis='Y')"
+    assert turned.frame.line.worded(fit_flags) == \
+        "read as brush space turned from Y up (--mesh-frame brush --up-axis Y)"
 
 
 def refused(tmp_path, capsys, name, vertices, faces, *flags):

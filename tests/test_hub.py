@@ -130,7 +130,8 @@ def test_hub_metadata_with_other_weights_is_refused_before_download(tmp_path):
 # --- the loader in this process, the expected hash patched to the tiny UNet's ----------------------
 
 def load(model: str, capsys) -> list[str]:
-    """What loading ``model`` prints, then the line on its weights the run will say."""
+    """What loading ``model`` from Python prints (in the API's words: ``model``, not the CLI's
+    ``--model``), then the line on its weights the run will say."""
     from vdm_mitsuba.guidance import load_components
 
     capsys.readouterr()
@@ -143,12 +144,12 @@ def test_matching_copy_is_used_and_hashed_once(paper_cache, tiny_model, capsys):
     blob = (paper_cache / "snapshots" / REVISION / ORIGINAL_UNET).resolve()
     size = blob.stat().st_size
     assert load(DEFAULT_MODEL, capsys) == [
-        f"--model {DEFAULT_MODEL}: checking its UNet's SHA256 against the original weights ({size / 1e9:.2f} GB, once)",
-        f"--model {DEFAULT_MODEL}: the original {ORIGINAL_MODEL} weights (UNet SHA256 {digest[:12]}...)"]
+        f"model {DEFAULT_MODEL}: checking its UNet's SHA256 against the original weights ({size / 1e9:.2f} GB, once)",
+        f"model {DEFAULT_MODEL}: the original {ORIGINAL_MODEL} weights (UNet SHA256 {digest[:12]}...)"]
     record = paper_cache / "vdm-mitsuba-sha256.json"
     assert json.loads(record.read_text()) == {str(blob): [size, blob.stat().st_mtime_ns, digest]}
     assert load(DEFAULT_MODEL, capsys) == [
-        f"--model {DEFAULT_MODEL}: the original {ORIGINAL_MODEL} weights "
+        f"model {DEFAULT_MODEL}: the original {ORIGINAL_MODEL} weights "
         f"(UNet SHA256 {digest[:12]}..., checked before)"]
     # The second run did not hash: it believes the record, even one that lies about the same file.
     record.write_text(json.dumps({str(blob): [size, blob.stat().st_mtime_ns, "0" * 64]}))
@@ -156,14 +157,14 @@ def test_matching_copy_is_used_and_hashed_once(paper_cache, tiny_model, capsys):
         load(DEFAULT_MODEL, capsys)
     # A file that changed since (its mtime) is hashed again.
     os.utime(blob, ns=(blob.stat().st_atime_ns, blob.stat().st_mtime_ns + 10**9))
-    assert load(DEFAULT_MODEL, capsys)[0].startswith(f"--model {DEFAULT_MODEL}: checking its UNet's SHA256")
+    assert load(DEFAULT_MODEL, capsys)[0].startswith(f"model {DEFAULT_MODEL}: checking its UNet's SHA256")
     assert json.loads(record.read_text())[str(blob)][2] == digest
 
 
 def test_old_id_cached_copy_is_used_only_when_it_matches(paper_cache, tiny_model, capsys, tmp_path, monkeypatch):
     repo = put_in_cache(tiny_model, tmp_path, ORIGINAL_MODEL)
     digest = defaults.ORIGINAL_UNET_SHA256
-    assert load(ORIGINAL_MODEL, capsys)[-1] == (f"--model {ORIGINAL_MODEL}: the original {ORIGINAL_MODEL} weights "
+    assert load(ORIGINAL_MODEL, capsys)[-1] == (f"model {ORIGINAL_MODEL}: the original {ORIGINAL_MODEL} weights "
                                                 f"(UNet SHA256 {digest[:12]}...)")
     monkeypatch.setattr(defaults, "ORIGINAL_UNET_SHA256", "0" * 64)
     with pytest.raises(InputError) as refusal:
@@ -178,13 +179,13 @@ UNCHECKED = f"used as it is, unchecked (the paper's weights are checked under {D
 
 
 def test_other_models_are_used_unchecked(paper_cache, tiny_model, capsys, monkeypatch):
-    assert load(str(tiny_model), capsys) == [f"--model {tiny_model}: {UNCHECKED}"]
+    assert load(str(tiny_model), capsys) == [f"model {tiny_model}: {UNCHECKED}"]
     # A folder that happens to be named like the default id is a folder, and unchecked too.
     named = paper_cache.parent / DEFAULT_MODEL
     named.parent.mkdir()
     named.symlink_to(tiny_model)
     monkeypatch.chdir(paper_cache.parent)
-    assert load(DEFAULT_MODEL, capsys) == [f"--model {DEFAULT_MODEL}: {UNCHECKED}"]
+    assert load(DEFAULT_MODEL, capsys) == [f"model {DEFAULT_MODEL}: {UNCHECKED}"]
 
 
 def test_the_weights_line_is_said_once_as_the_run_starts(tiny_model, tmp_path, capsys, one_thread):

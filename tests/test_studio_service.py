@@ -52,6 +52,33 @@ def test_guidance_inputs_are_refused_before_a_run_folder_exists(service, tiny_mo
     assert list((service.out / "runs").iterdir()) == [] and service.runs.runs == {}
 
 
+def test_the_page_words_errors_with_its_fields_labels_and_paths_as_they_are(service, tiny_model, tmp_path):
+    """The studio's door: one error of each kind in the page's words (``page_words``), beside the API's."""
+    from vdm_mitsuba.studio.tabs import page_words
+
+    def refused(prompt, shape=None, **options) -> InputError:
+        with pytest.raises(InputError) as raised:
+            service.submit_generate(prompt, shape or ShapeRequest(), MaskRequest(), settings(tiny_model, **options))
+        return raised.value
+
+    setting = refused("a horn", cfg_scale=5000.0)
+    assert page_words(setting) == "Guidance scale (CFG) = 5000.0: expected a number in (0, 1000]"
+    hint = refused("A horn++ of a deer", guidance="sds")
+    assert page_words(hint) == ("Prompt 'A horn++ of a deer': weighting syntax (word+, (words)1.3) needs "
+                                "Guidance = 'se-sds', sds takes plain text")
+    assert page_words(hint, labels=False) == str(hint)  # the API endpoint's: keywords
+    flagged = tmp_path / "size=2 device=cpu --x" / "shape.png"
+    flagged.parent.mkdir()
+    flagged.write_bytes(b"not a PNG")
+    path = refused("a horn", ShapeRequest(upload=str(flagged)))
+    assert page_words(path) == str(path) and str(path).startswith(f"{flagged}: expected ")  # a path as it is
+    # a run refused once it began (its device): the runs panel words its status's reason
+    run = service.submit_generate("a horn", ShapeRequest(), MaskRequest(), settings(tiny_model, device="cuda"))
+    run = service.runs.wait(run.id, timeout=120)
+    assert run.state == "failed" and run.reason["keyword"] == "device"
+    assert "Device cuda: no CUDA device is available here; use Device = 'cpu'" in service.describe(run).progress
+
+
 def test_a_bad_snapshot_count_leaves_no_folder(service, tiny_model):
     with pytest.raises(InputError) as error:
         service.submit_generate("a horn", ShapeRequest(), MaskRequest(), settings(tiny_model, snapshot_every=-1))

@@ -18,11 +18,21 @@ import numpy as np
 
 from .backend import check_device
 from .brush import Brush
-from .config import RunConfig, check_device_precision, read_toml, recorded_threads, resolve_config, run_options
+from .config import (
+    SNAPSHOT_EVERY,
+    RunConfig,
+    check_device_precision,
+    read_toml,
+    recorded_threads,
+    resolve_config,
+    run_options,
+)
 from .errors import InputError
 from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES
 from .runs.checks import check_run, check_target
-from .runs.folder import SNAPSHOT_EVERY, Callback, RunFolder, run_job, run_threads, torch_threads
+from .runs.folder import Callback, RunFolder, run_job, run_threads, torch_threads
+from .runs.recorded import recorded_run
+from .wording import Words, bare, hint
 
 
 @dataclass(frozen=True)
@@ -51,7 +61,7 @@ def load_guide(model: str = DEFAULT_MODEL, *, device: str = "cpu", precision: st
 
     check_device_precision(device, precision)
     if guidance not in GUIDANCE_NAMES:
-        raise InputError(f"guidance = {guidance!r}: expected one of {', '.join(GUIDANCE_NAMES)}", "guidance")
+        raise InputError.bad_value("guidance", guidance, f"one of {', '.join(GUIDANCE_NAMES)}")
     check_device(device)
     components = load_components(str(model), device, model_dtype(precision))
     return Guide(components, str(model), device, precision, guidance)
@@ -95,23 +105,26 @@ def generate(prompt: str | None = None, *, guide: Guide | None = None, config=No
     config  : a TOML path (an OUT.toml of an earlier run), a dict of its sections or a RunConfig;
               the options given win over it.
     out     : OUT.exr to write (with OUT.toml, snapshots in OUT_snapshots/ every
-              ``snapshot_every`` iterations); None writes nothing.
+              ``snapshot_every`` iterations, and the status OUT.status.json as it goes:
+              vdm_mitsuba.runs.recorded); None writes nothing.
     checkpoint, resume: where checkpoints go (default OUT.checkpoint.npz) and whether to continue
               from one.  callback: ``callback(iteration, loss, brush)`` after each iteration;
-              returning False stops the run like Ctrl-C (checkpoint saved, ``Interrupted``).
+              returning False stops the run like Ctrl-C, as a stop file OUT.stop does (checkpoint
+              saved, ``Interrupted``).
     """
     if guide is not None:
         for keyword, field in (("model", "model"), ("device", "device"), ("precision", "precision")):
             if keyword in options and options[keyword] != getattr(guide, field):
-                raise InputError(f"{keyword}={options[keyword]!r}: the guide was loaded with "
-                                 f"{keyword}={getattr(guide, field)!r}; load another guide to change it")
+                raise InputError(Words(hint(keyword, options[keyword]), ": the guide was loaded with ",
+                                       hint(keyword, getattr(guide, field)), "; load another guide to change it"),
+                                 keyword, value=options[keyword])
         options = {"guidance": guide.guidance, **options, "model": guide.model, "device": guide.device,
                    "precision": guide.precision}
     tables, source = _read_once(config)
     run_config = resolve_config("generate", prompt, tables, source, **options)
     outputs = _folder(out, half, snapshot_every, checkpoint, resume)
-    check_run("generate", run_config)
-    return generate_from_config(run_config, outputs, guide, callback, recorded_threads(tables, source))
+    return recorded_run("generate", run_config, outputs, guide, callback, recorded_threads(tables, source),
+                        preview=False)
 
 
 def _read_once(config) -> tuple:
@@ -166,12 +179,12 @@ def fit(target, *, config=None, out=None, half: bool = False, snapshot_every: in
     if in_memory is None and not run_config.fit.target:
         raise InputError("fit: expected a target (a path, a VDM array or a (vertices, faces) pair)")
     outputs = _folder(out, half, snapshot_every, checkpoint, resume)
-    read = check_run("fit", run_config)  # a path's target, read once
     if in_memory is not None and out is not None:  # written beside the brush and read back, so OUT.toml reproduces it
+        check_run("fit", run_config)  # before anything is written
         run_config = resolve_config("fit", str(_write_target(Path(out), target)), config, source, **options)
-        in_memory = read = None
-    return fit_from_config(run_config, outputs, callback, read if in_memory is None else in_memory,
-                           recorded_threads(config, source))
+        in_memory = None
+    return recorded_run("fit", run_config, outputs, None, callback, recorded_threads(config, source), in_memory,
+                        preview=False)
 
 
 def _write_target(out: Path, target) -> Path:
@@ -213,7 +226,8 @@ def _fit(config: RunConfig, outputs: RunFolder, callback: Callback | None, targe
     config, baked, note, stretch = choose_route(config, target)
     if baked is not None:
         if outputs.resume:
-            raise InputError(f"resume: {config.fit.target} is baked exactly, which leaves nothing to resume", "resume")
+            raise InputError(Words(bare("resume"), f": {config.fit.target} is baked exactly, which leaves nothing "
+                                   "to resume"))
         brush = Brush(baked, config, info={"iteration": 0})
         if outputs.vdm is not None:
             brush.save(outputs.vdm, half=outputs.half)

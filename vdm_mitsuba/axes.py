@@ -32,7 +32,7 @@ PRESETS = tuple(MATRICES)
 def check_preset(preset: str, name: str = "axes") -> str:
     """``preset``, one of PRESETS; else an InputError naming keyword ``name``."""
     if preset not in MATRICES:
-        raise InputError(f"{name} = {preset!r}: expected one of {', '.join(PRESETS)}", name)
+        raise InputError.bad_value(name, preset, f"one of {', '.join(PRESETS)}")
     return preset
 
 

@@ -10,6 +10,7 @@ import re
 import sys
 
 from .errors import InputError
+from .wording import Words, hint, named
 
 MIN_LLVM = 16
 VARIANTS = {"cpu": "llvm_ad_rgb", "cuda": "cuda_ad_rgb"}
@@ -57,13 +58,14 @@ def check_device(device: str) -> None:
     backend (the renderer), which loads the driver by itself and can fail where torch works.
     """
     if device not in VARIANTS:
-        raise InputError(f"device = {device!r}: expected one of {', '.join(VARIANTS)}", "device")
+        raise InputError.bad_value("device", device, f"one of {', '.join(VARIANTS)}")
     if device == "cpu":
         return
     import torch
 
     if not torch.cuda.is_available():
-        raise InputError("device cuda: no CUDA device is available here; use device='cpu'", "device")
+        raise InputError(Words(named("device", device), ": no CUDA device is available here; use ",
+                               hint("device", "cpu")))
     try:  # drjit loads below; a later llvm use in this process (a CPU comparison) must find a safe libLLVM
         configure_llvm()
     except InputError:
@@ -71,8 +73,9 @@ def check_device(device: str) -> None:
     import drjit as dr
 
     if not dr.has_backend(dr.JitBackend.CUDA):
-        raise InputError("device cuda: torch sees a GPU but Dr.Jit's CUDA backend did not start "
-                         "(its driver check failed: libcuda.so missing or too old); use device='cpu'", "device")
+        raise InputError(Words(named("device", device), ": torch sees a GPU but Dr.Jit's CUDA backend did not "
+                               "start (its driver check failed: libcuda.so missing or too old); use ",
+                               hint("device", "cpu")))
 
 
 def mitsuba(device: str = "cpu"):
@@ -87,6 +90,6 @@ def mitsuba(device: str = "cpu"):
         try:
             mi.set_variant(variant)
         except (ImportError, AttributeError, RuntimeError) as err:
-            raise InputError(f"device {device}: Mitsuba variant {variant} is unavailable here ({err})",
-                             "device") from None
+            raise InputError(Words(named("device", device), f": Mitsuba variant {variant} is unavailable here "
+                                   f"({err})")) from None
     return mi

@@ -131,9 +131,9 @@ class Brush:
         _check_suffix(out, MESH_SUFFIXES, "a mesh file name")
         _check_suffix(png, ".png", "a PNG file name")
         if view not in VIEWS:
-            raise InputError(f"view = {view!r}: expected one of {', '.join(VIEWS)}", "view")
+            raise InputError.bad_value("view", view, f"one of {', '.join(VIEWS)}")
         if not radius > 0:
-            raise InputError(f"radius = {radius!r}: expected a positive radius in mesh units", "radius")
+            raise InputError.bad_value("radius", radius, "a positive radius in mesh units")
         if isinstance(on, str) and on in ("plane", "sphere"):
             vertices, faces = builtin_mesh(on)
         elif isinstance(on, (str, Path)):
@@ -182,7 +182,7 @@ class Brush:
 
         prompt = prompt if prompt is not None else self.prompt
         if prompt is not None and not prompt.strip():
-            raise InputError(f"prompt = {prompt!r}: expected a non-empty text", "prompt")
+            raise InputError.bad_value("prompt", prompt, "a non-empty text")
         if isinstance(clip, (str, Path)):
             from .clip import load_clip
 
@@ -195,7 +195,7 @@ class Brush:
 def _check_counts(**counts) -> None:
     for name, value in counts.items():
         if not (isinstance(value, int) and value >= 1):
-            raise InputError(f"{name} = {value!r}: expected a positive integer", name)
+            raise InputError.bad_value(name, value, "a positive integer")
 
 
 def _check_suffix(path, suffixes, what: str) -> None:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from .errors import InputError
 from .hub import quiet_loading, resolve_model
+from .wording import Words, hint, named
 
 DEFAULT_CLIP = "openai/clip-vit-base-patch32"
 # The PyTorch weights and the processor's files; the hub repo also holds TF and Flax copies.
@@ -30,20 +31,21 @@ class Clip:
         tokenizer = self.processor.tokenizer
         count = len(tokenizer(text).input_ids)
         if count > tokenizer.model_max_length:
-            raise InputError(f"{name} {text!r}: {count} CLIP tokens, over {self.name}'s limit of "
-                             f"{tokenizer.model_max_length}", name)
+            raise InputError(Words(named(name, text, repr(text)), f": {count} CLIP tokens, over {self.name}'s "
+                                   f"limit of {tokenizer.model_max_length}"))
 
 
 def _resolve(model: str) -> Path:
     return resolve_model(model, "clip", HUB_FILES, "a CLIP folder (config.json, processor files)",
-                         "; or leave the CLIP score out with clip=None")
+                         Words("; or leave the CLIP score out with ", hint("clip", None)))
 
 
 def load_clip(model: str = DEFAULT_CLIP, device: str = "cpu") -> Clip:
     """CLIPModel and CLIPProcessor from a folder or the local cache copy of a hub id."""
     folder = _resolve(model)
     if not (folder / "config.json").is_file():
-        raise InputError(f"clip {model}: {folder} has no config.json; expected a transformers CLIP folder", "clip")
+        raise InputError(Words(named("clip", model), f": {folder} has no config.json; expected a transformers "
+                               "CLIP folder"))
     quiet_loading()
     from transformers import CLIPModel, CLIPProcessor
 
@@ -51,8 +53,8 @@ def load_clip(model: str = DEFAULT_CLIP, device: str = "cpu") -> Clip:
         processor = CLIPProcessor.from_pretrained(folder)
         clip = CLIPModel.from_pretrained(folder)
     except (OSError, ValueError, TypeError) as error:
-        raise InputError(f"clip {model}: cannot load a CLIP model from {folder}: "
-                         f"{str(error).splitlines()[0]}", "clip") from None
+        raise InputError(Words(named("clip", model), f": cannot load a CLIP model from {folder}: "
+                               f"{str(error).splitlines()[0]}")) from None
     return Clip(clip.to(device).eval().requires_grad_(False), processor, model)
 
 

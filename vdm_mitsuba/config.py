@@ -23,6 +23,7 @@ from .errors import InputError
 from .fitting.frame import MESH_FRAMES, UP_AXES
 from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT, PRECISIONS
 from .vdm import MIN_RESOLUTION
+from .wording import Words, setting
 
 LAPLACIANS = ("cotangent", "combinatorial")
 # The normal maps' space (vdm_mitsuba.render): the release's first-view clip space, each view's
@@ -50,17 +51,19 @@ def flag_keyword(flag: str) -> str:
 
 
 class FieldError(InputError):
-    """A config field's bad value, worded with its API keyword (``render_res = 8: expected ...``);
+    """A config field's bad value, named by its API keyword (``render_res = 8: expected ...``);
     ``in_file`` words it for a TOML file, where the field has its own name (``[render] resolution``)."""
 
     def __init__(self, section: str, name: str, value, expected: str):
         metadata = {f.name: f.metadata for f in dataclasses.fields(SECTIONS[section])}[name]
         keyword = flag_keyword(metadata["flag"]) if "flag" in metadata else name
-        super().__init__(f"{keyword} = {value!r}: expected {expected}", keyword)
-        self.section, self.field, self.value, self.expected = section, name, value, expected
+        super().__init__(Words(setting(keyword, value), ": expected ", expected), expected=expected)
+        self.section, self.field = section, name
 
     def in_file(self, source: str) -> InputError:
-        return InputError(f"{source}: [{self.section}] {self.field} = {self.value!r}: expected {self.expected}")
+        """As the file ``source`` names the field; the keyword and value stay the error's fields."""
+        return InputError(f"{source}: [{self.section}] {self.field} = {self.value!r}: expected {self.expected}",
+                          self.keyword, value=self.value, expected=self.expected)
 
 
 def _require(ok: bool, section: str, name: str, value, expected: str):
@@ -398,13 +401,31 @@ class RunOption(NamedTuple):
         text = text.strip()
         if self.invert or self.type is bool:
             if text.lower() not in ("true", "false"):
-                raise InputError(f"{self.keyword} = {text!r}: expected true or false", self.keyword)
+                raise InputError.bad_value(self.keyword, text, "true or false")
             return text.lower() == "true"
         try:
             return self.type(text)
         except ValueError:
-            expected = "an integer" if self.type is int else "a number"
-            raise InputError(f"{self.keyword} = {text!r}: expected {expected}", self.keyword) from None
+            raise InputError.bad_value(self.keyword, text, "an integer" if self.type is int else "a number") from None
+
+
+SNAPSHOT_EVERY = {"fit": 0, "generate": 500}  # each command's iterations between snapshots and checkpoints
+
+
+class FolderOption(NamedTuple):
+    """An option of the run folder beside the run options (vdm_mitsuba.runs.folder.RunFolder checks it), for a form:
+    its label, help and (lowest, highest) value (None: no limit)."""
+
+    label: str
+    help: str
+    limits: tuple
+
+
+FOLDER_OPTIONS = {
+    "snapshot_every": FolderOption("Snapshot every (iterations)", "iterations between snapshots and checkpoints "
+                                   "(0: none)", (0, None)),
+    "half": FolderOption("Half-float EXR", "write a half-float EXR", (None, None)),
+}
 
 
 def run_options(command: str) -> list[RunOption]:

@@ -13,21 +13,20 @@ import numpy as np
 from .errors import InputError
 from .files import atomic_path, check_output_path
 from .metrics import AXES, border_is_zero, clip_similarities, displacement_range, flipped_faces, self_intersecting_faces
+from .naming import config_path, prompt_of
+from .wording import Words, bare
 
 VIEWS = 12  # the paper scores 12 views
 SIZE = 224  # pixels per view: CLIP ViT-B/32's input, so the processor does not rescale
 
 
 def brush_prompt(path) -> str | None:
-    """The prompt in the config beside brush ``path`` (BRUSH.toml's [guidance] prompt), if any."""
+    """The prompt in the config beside brush ``path`` (BRUSH.toml's [guidance] prompt), if any;
+    a config that cannot be read is an InputError."""
     from .config import read_toml
 
-    config = Path(path).with_suffix(".toml")
-    if not config.is_file():
-        return None
-    data = read_toml(config)
-    prompt = data.get("guidance", {}).get("prompt") if isinstance(data.get("guidance"), dict) else None
-    return prompt if isinstance(prompt, str) and prompt.strip() else None
+    config = config_path(path)
+    return prompt_of(read_toml(config)) if config.is_file() else None
 
 
 def clip_text(prompt: str) -> str:
@@ -105,11 +104,11 @@ def evaluate(brushes, prompts=None, clip: str | None = None, views: int = VIEWS,
     _check_counts(views=views, size=size)
     prompts = [prompts] if isinstance(prompts, str) else list(prompts or [])
     if len(prompts) not in (0, 1, len(brushes)):
-        raise InputError(f"prompt: given {len(prompts)} times for {len(brushes)} brush(es): "
-                         "expected once for all of them or once per brush", "prompt")
+        raise InputError(Words(bare("prompt"), f": given {len(prompts)} times for {len(brushes)} brush(es): "
+                               "expected once for all of them or once per brush"))
     for prompt in prompts:
         if not prompt.strip():
-            raise InputError(f"prompt = {prompt!r}: expected a non-empty text", "prompt")
+            raise InputError.bad_value("prompt", prompt, "a non-empty text")
     vdms = [read_exr(path) for path in brushes]
     named = [prompts[0] if len(prompts) == 1 else prompts[k] if prompts else brush_prompt(path)
              for k, path in enumerate(brushes)]

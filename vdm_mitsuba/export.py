@@ -13,17 +13,15 @@ from .errors import InputError
 from .files import check_output_path, read_exr, write_exr
 from .grid import grid_faces, grid_uvs, vdm_to_vertices
 from .meshes import write_obj, write_ply
+from .naming import RESOLUTIONS
 from .vdm import border_pixels, pixel_positions, resample
-
-# The sizes Blender's VDM Brush Baker offers; GPU and tool importers are happiest with them.
-RESOLUTIONS = (128, 256, 512, 1024, 2048)
+from .wording import Words, bare, hint
 
 
 def check_export_resolution(resolution: int) -> int:
     if resolution not in RESOLUTIONS:
-        raise InputError(f"resolution = {resolution!r}: expected a power of two from 128 to 2048 "
-                         f"({', '.join(map(str, RESOLUTIONS))}, the sizes Blender's VDM Brush Baker writes)",
-                         "resolution")
+        raise InputError.bad_value("resolution", resolution, f"a power of two from 128 to 2048 "
+                                   f"({', '.join(map(str, RESOLUTIONS))}, the sizes Blender's VDM Brush Baker writes)")
     return int(resolution)
 
 
@@ -48,7 +46,7 @@ def border_max(vdm: np.ndarray) -> float:
 
 def check_fade_width(fade_width: float) -> float:
     if fade_width and not 0 < fade_width <= 1:
-        raise InputError(f"fade_width = {fade_width!r}: expected a width in brush radii in (0, 1]", "fade_width")
+        raise InputError.bad_value("fade_width", fade_width, "a width in brush radii in (0, 1]")
     return float(fade_width or 0)
 
 
@@ -63,16 +61,17 @@ def prepare(vdm: np.ndarray, resolution: int | None = None, source: str = "blend
     """
     vdm = axes.to_blender(vdm, source)
     if resolution is None and vdm.shape[0] not in RESOLUTIONS:
-        raise InputError(f"{name}: {vdm.shape[0]}x{vdm.shape[0]} pixels is not a power of two from 128 to 2048 "
-                         f"(the sizes Blender's VDM Brush Baker writes); pass resolution=N to resample it")
+        raise InputError(Words(f"{name}: {vdm.shape[0]}x{vdm.shape[0]} pixels is not a power of two from 128 to "
+                               "2048 (the sizes Blender's VDM Brush Baker writes); pass ",
+                               hint("resolution", text="N"), " to resample it"))
     vdm = resample(vdm, check_export_resolution(resolution or vdm.shape[0]))
     if check_fade_width(fade_width):
         return vdm * circle_fade(vdm.shape[0], fade_width)[..., None]
     border = border_max(vdm)
     if need_zero_border and border > 0:
-        raise InputError(f"{name}: border pixels reach {border:.3g} brush radii, but Blender repeats the border "
-                         f"(texture extension EXTEND) so it must be exactly zero; drop fade_width=0 to fade the "
-                         f"brush to zero at its inscribed circle")
+        raise InputError(Words(f"{name}: border pixels reach {border:.3g} brush radii, but Blender repeats the "
+                               "border (texture extension EXTEND) so it must be exactly zero; drop ",
+                               hint("fade_width", 0), " to fade the brush to zero at its inscribed circle"))
     return vdm
 
 
@@ -102,8 +101,8 @@ def export_vdm(vdm: np.ndarray, out, resolution: int | None = None, half: bool =
     if resolution is not None:
         check_export_resolution(resolution)
     if target == "3dcoat" and half:
-        raise InputError("half: 3D-Coat reads only 32-bit EXRs as vector displacement; drop half=True for "
-                         "axes='3dcoat'", "half")
+        raise InputError(Words(bare("half"), ": 3D-Coat reads only 32-bit EXRs as vector displacement; drop ",
+                               hint("half", True), " for ", hint("axes", "3dcoat")))
     outputs = [check_output_path(p) for p in (out, ply, obj) if p is not None]
     if Path(out).suffix.lower() != ".exr":
         raise InputError(f"{out}: expected an output file name ending in .exr")

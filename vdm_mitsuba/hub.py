@@ -9,6 +9,7 @@ import re
 from pathlib import Path
 
 from .errors import InputError
+from .wording import Words, hint, named
 
 HUB_ID = re.compile(r"[\w][\w.-]*/[\w.-]+")
 SHA256 = re.compile(r"[0-9a-f]{64}")
@@ -17,9 +18,9 @@ SHA256 = re.compile(r"[0-9a-f]{64}")
 CHECKS = "vdm-mitsuba-sha256.json"
 
 
-def download_hint(model: str, keyword: str) -> str:
-    return (f"download it on a machine with network (hf download {model} --local-dir DIR), "
-            f"copy DIR here and pass {keyword}='DIR'")
+def download_hint(model: str, keyword: str) -> Words:
+    return Words(f"download it on a machine with network (hf download {model} --local-dir DIR), copy DIR here "
+                 "and pass ", hint(keyword, "DIR"))
 
 
 def hub_cache() -> Path:
@@ -45,7 +46,7 @@ def cached_copy(model: str, files: list[str]) -> Path | None:
         return None
 
 
-def download(model: str, keyword: str, files: list[str], advice: str, before=None) -> Path:
+def download(model: str, keyword: str, files: list[str], advice: Words, before=None) -> Path:
     """Fetches ``files`` of hub id ``model`` (given as API ``keyword``) with one short try and
     returns the snapshot folder.
 
@@ -54,8 +55,8 @@ def download(model: str, keyword: str, files: list[str], advice: str, before=Non
     from huggingface_hub import constants, snapshot_download
 
     if constants.HF_HUB_OFFLINE:
-        raise InputError(f"{keyword} {model}: not a local folder and not in the local Hugging Face cache "
-                         f"(HF_HUB_OFFLINE is set); {advice}", keyword)
+        raise InputError(Words(named(keyword, model), ": not a local folder and not in the local Hugging Face "
+                               "cache (HF_HUB_OFFLINE is set); ", advice))
     try:
         if before is not None:
             before()
@@ -64,24 +65,24 @@ def download(model: str, keyword: str, files: list[str], advice: str, before=Non
         raise
     except Exception as error:  # no network, no such repo, no access: all end the same way
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
-        raise InputError(f"{keyword} {model}: not in the local Hugging Face cache and the download failed "
-                         f"({reason}); {advice}", keyword) from None
+        raise InputError(Words(named(keyword, model), ": not in the local Hugging Face cache and the download "
+                               f"failed ({reason}); ", advice)) from None
 
 
-def resolve_model(model: str, keyword: str, files: list[str], expected: str, hint: str = "") -> Path:
+def resolve_model(model: str, keyword: str, files: list[str], expected: str, advice: Words | str = "") -> Path:
     """The folder holding ``model`` (a folder, or a hub id whose ``files`` patterns are fetched).
 
     keyword: the API keyword that named it (for messages).  expected: what a folder should be.
-    hint: extra advice appended to the download instructions.
+    advice: more advice after the download instructions.
     """
     path = Path(model).expanduser()
     if path.is_dir():
         return path
     if path.exists():
-        raise InputError(f"{keyword} {model}: expected {expected} or a hub id, got a file", keyword)
+        raise InputError(Words(named(keyword, model), f": expected {expected} or a hub id, got a file"))
     if not HUB_ID.fullmatch(model):
-        raise InputError(f"{keyword} {model}: no such folder, and not a hub id of the form owner/name", keyword)
-    return cached_copy(model, files) or download(model, keyword, files, download_hint(model, keyword) + hint)
+        raise InputError(Words(named(keyword, model), ": no such folder, and not a hub id of the form owner/name"))
+    return cached_copy(model, files) or download(model, keyword, files, Words(download_hint(model, keyword), advice))
 
 
 def hub_sha256(model: str, filename: str) -> str | None:

@@ -13,6 +13,7 @@ from .render import NormalRenderer, sample_cameras
 from .sobolev import SobolevSolver, sobolev_solver
 from .step import LossTerm, Step
 from .vdm import resample, zero_border
+from .wording import Words, hint
 
 SKIP_WINDOW = 20  # iterations over which skipped (non-finite) steps are counted; most skipped stops the run
 
@@ -130,9 +131,10 @@ class Optimisation:
             self._release_mask()
         recent = sum(1 for k in self.skipped if k >= self.iteration - SKIP_WINDOW)
         if recent > SKIP_WINDOW // 2:
-            raise NonFiniteGradients(f"{recent} of the last {SKIP_WINDOW} iterations had a non-finite (NaN or Inf) "
-                                     f"gradient and were skipped, the last at iteration {self.iteration - 1}; "
-                                     "with precision='fp16' or precision='bf16', use precision='fp32'")
+            raise NonFiniteGradients(Words(f"{recent} of the last {SKIP_WINDOW} iterations had a non-finite (NaN or "
+                                           f"Inf) gradient and were skipped, the last at iteration "
+                                           f"{self.iteration - 1}; with ", hint("precision", "fp16"), " or ",
+                                           hint("precision", "bf16"), ", use ", hint("precision", "fp32")))
 
     def _mask_ends(self) -> bool:
         """Whether the mask has held for its share of the run and iterations of this level remain without it."""

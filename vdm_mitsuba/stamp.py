@@ -25,6 +25,7 @@ import numpy as np
 from .errors import InputError
 from .grid import grid_faces
 from .vdm import check_vdm, sample
+from .wording import Words, hint, named
 
 NORMAL_RADIUS_FACTOR = 0.5  # Blender's brush.normal_radius_factor default
 
@@ -85,8 +86,8 @@ def brush_frame(normal: np.ndarray, right, up, angle: float = 0.0) -> np.ndarray
     y = np.cross(normal, transverse)
     length = np.linalg.norm(y)
     if length < 1e-6:
-        raise InputError("the view's screen direction is parallel to the surface normal at the dab; "
-                         "pick another view (view='right' or view='front')")
+        raise InputError(Words("the view's screen direction is parallel to the surface normal at the dab; "
+                               "pick another view (", hint("view", "right"), " or ", hint("view", "front"), ")"))
     y /= length
     return np.stack([np.cross(y, normal), y, normal])
 
@@ -101,13 +102,13 @@ def apply_dab(vertices: np.ndarray, faces: np.ndarray, vdm: np.ndarray, dab: Dab
     vertices64 = vertices.astype(np.float64)
     offset = vertices64 - center
     inside = np.linalg.norm(offset, axis=1) < dab.radius
-    at = f"at {' '.join(f'{c:g}' for c in center)}"  # the dab's point, as the CLI's --at takes it
+    at = named("at", tuple(center), " ".join(f"{c:g}" for c in center))  # the dab's point, as --at takes it
     if not inside.any():
-        raise InputError(f"{at}: no vertex within the radius {dab.radius:g}; expected a point on the mesh", "at")
+        raise InputError(Words(at, f": no vertex within the radius {dab.radius:g}; expected a point on the mesh"))
     normal = area_normal(vertices64, vertex_normals(vertices64, faces, angle_weighted), center, dab.radius)
     if normal is None:
-        raise InputError(f"{at}: no vertex within {NORMAL_RADIUS_FACTOR:g} x the radius {dab.radius:g} "
-                         f"to take the surface normal from; expected a point on the mesh", "at")
+        raise InputError(Words(at, f": no vertex within {NORMAL_RADIUS_FACTOR:g} x the radius {dab.radius:g} "
+                               "to take the surface normal from; expected a point on the mesh"))
     frame = brush_frame(normal, *view, dab.angle)
     xy = offset[inside] @ frame[:2].T / dab.radius
     rgb = sample(vdm, xy).astype(np.float64)
@@ -130,7 +131,7 @@ def stamp(vertices: np.ndarray, faces: np.ndarray, vdm: np.ndarray, dabs: list, 
     frames = []
     for k, dab in enumerate(dabs):
         if not dab.radius > 0:
-            raise InputError(f"radius = {dab.radius:g}: expected a positive radius in mesh units", "radius")
+            raise InputError.bad_value("radius", dab.radius, "a positive radius in mesh units", f"{dab.radius:g}")
         vertices, frame = apply_dab(vertices, faces, vdm, dab, view, angle_weighted=k == 0)
         frames.append(frame)
     return vertices, frames

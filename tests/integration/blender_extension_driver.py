@@ -5,8 +5,10 @@ temporary folder by the test. It installs the extension zip with Blender's own i
 uses the add-on as a script would: each operator with ``wait=True``, the background path driven
 by calling the add-on's timer function (the bpy module runs no event loop, SPEC section 6).
 SPEC names ``zip``, ``out`` (a folder), ``model`` (the tiny model), ``plane`` (``vertices`` /
-``faces`` .npy and ``dabs``), ``imports`` (EXRs) and ``missing`` (an executable that does not exist).
-It writes one JSON report to OUT/report.json.
+``faces`` .npy and ``dabs``), ``imports`` (EXRs), ``missing`` (an executable that does not exist)
+and ``flagged`` (a broken EXR in a folder named like flags).
+It writes one JSON report to OUT/report.json, and ends as Blender quits; run again with
+``--restarted`` it is the next Blender session on the same folders, and writes OUT/restarted.json.
 """
 import importlib
 import json
@@ -123,7 +125,7 @@ def drive(operators, run, stop_at=None) -> list:
     """Calls the add-on's timer as Blender would until ``run`` ends (or reaches iteration ``stop_at``)."""
     seen = []
     while operators.poll_runs() is not None and run.state == "running":
-        seen.append(run.status())
+        seen.append(run.line())
         if stop_at is not None and run.iteration >= stop_at:
             break
         time.sleep(0.1)
@@ -164,6 +166,11 @@ def main(spec_path):
     bad["missing executable"] = attempt(ops.brush_from_sculpt, resolution=128, wait=True)
     preferences.executable = report["executable"]
     bad["prompt syntax"] = attempt(ops.brush_from_text, prompt="A (horn", model=spec["model"], wait=True, **TINY)
+    for case, field in (("setting", {"cfg_scale": 0.0}), ("hint", {"device": "cuda"})):  # refused by generate
+        bad[case] = attempt(ops.brush_from_text, prompt="A horn", model=spec["model"], wait=True, **TINY, **field)
+    flagged = Path(spec["flagged"])
+    bad["flagged path"] = attempt(ops.import_vdm, directory=str(flagged.parent), files=[{"name": flagged.name}],
+                                  wait=True)
 
     # 2. the panel's weights line: the prompt's Compel weights, or its syntax error
     settings = bpy.context.scene.vdm_mitsuba
@@ -178,12 +185,12 @@ def main(spec_path):
     # 3. brush from sculpt, then a dab with it on the plane
     report["sculpt"] = attempt(ops.brush_from_sculpt, resolution=128, wait=True)
     report["sculpt"].update(mode=bpy.context.object.mode, active=bpy.context.tool_settings.sculpt.brush.name)
-    report["sculpt"]["brush"] = brush_report("Sculpt")
+    report["sculpt"]["brush"] = brush_report("sculpt")
     arrays["sculpt_pixels"] = report["sculpt"]["brush"].pop("pixels")
     plane = spec["plane"]
     obj = blender_dab.make_mesh(np.load(plane["vertices"]), np.load(plane["faces"]))
     bpy.ops.object.mode_set(mode="SCULPT")
-    activate("Sculpt")
+    activate("sculpt")
     report["sculpt"]["vertices"] = blender_dab.sculpt(obj, plane["dabs"], out / "sculpt_dab.npy")
     right, up = blender_dab.view_axes(blender_dab.viewport()[1].spaces.active.region_3d)
     report["sculpt"].update(view_right=right, view_up=up)
@@ -225,7 +232,8 @@ def main(spec_path):
                                               - blender_dab.image_pixels(mine)[0]).max())
     report["library"]["image_differences"] = differences
 
-    # 7. the background path: driven to its end; and cancelled part-way, then resumed
+    # 7. the background path: driven to its end; and cancelled part-way (through its stop file),
+    # resumed, and still running when Blender quits
     long = dict(TINY, iterations=40, snapshot_every=5)
     background = report["background"] = attempt(ops.brush_from_text, prompt="A dragon scale surface",
                                                  model=spec["model"], **long)
@@ -239,20 +247,55 @@ def main(spec_path):
     run = operators.latest()
     drive(operators, run, stop_at=6)  # after the first snapshot
     ops.cancel()
+    cancelled["stop_file"] = run.stop_file().is_file()  # the request, in the run folder
     cancelled["statuses"] = drive(operators, run)
     cancelled.update(state=run.state, message=run.message, checkpoint=str(run.checkpoint()),
-                     checkpoint_kept=run.checkpoint() is not None)
+                     checkpoint_kept=run.checkpoint() is not None, stop_file_after=run.stop_file().is_file(),
+                     status=run.status())
     bpy.context.scene.vdm_mitsuba.mask_group = "mask"
     report["panel_draw"] = draw_panel()
-    resumed = report["resumed"] = attempt(ops.resume, wait=True)
-    resumed.update(state=run.state, exr=str(run.output(0)),
-                   brush=bpy.data.brushes["A dragon scale surface"]["vdm_mitsuba_source"])
+    report["resumed"] = attempt(ops.resume)  # in the background, past its next checkpoint, then Blender quits
+    drive(operators, run, stop_at=11)
+    report["quit"] = {"folder": run.folder.name, "iteration": run.iteration, "state": run.state}
+
+    # 8. a run stopped between its commands (two imports, cancelled during the first), cleared next session
+    between = report["between"] = attempt(ops.import_vdm, directory=str(imports[0].parent),
+                                          files=[{"name": p.name} for p in imports], in_axes="blender")
+    stopped = operators.latest()
+    ops.cancel(folder=stopped.folder.name)
+    drive(operators, stopped)
+    between.update(state=stopped.state, message=stopped.message, step=stopped.step, folder=stopped.folder.name)
 
     report["runs"] = sorted(p.name for p in runs_folder().iterdir())
     report["runs_folder"] = str(runs_folder())
     np.savez(out / "arrays.npz", **arrays)
     (out / "report.json").write_text(json.dumps(report, indent=1))
+    bpy.utils._on_exit()  # what Blender calls as it quits (WM_exit_ex; the bpy module does not): add-ons unregister
+
+
+def restarted(spec_path):
+    """A second Blender on the same user folder and runs folder: the runs of the first are listed
+    again; the one running when it quit is resumed to its end, the stopped import cleared."""
+    spec = json.loads(Path(spec_path).read_text())
+    out = Path(spec["out"])
+    first = json.loads((out / "report.json").read_text())
+    if ADDON not in bpy.context.preferences.addons:
+        bpy.ops.preferences.addon_enable(module=ADDON)
+    operators = importlib.import_module(ADDON + ".operators")
+    ops = bpy.ops.vdm_mitsuba
+    runs = {run.folder.name: run for run in operators.known_runs()}
+    report = {"listed": {name: run.state for name, run in runs.items()}}
+    quit_run = runs[first["quit"]["folder"]]
+    drive(operators, quit_run)  # it may still be finishing its iteration when this Blender starts
+    report["quit_run"] = {"state": quit_run.state, "message": quit_run.message, "iteration": quit_run.iteration}
+    report["resumed"] = attempt(ops.resume, folder=quit_run.folder.name, wait=True)
+    report["resumed"].update(state=quit_run.state, exr=str(quit_run.output(0)),
+                             brush=bpy.data.brushes["A dragon scale surface"]["vdm_mitsuba_source"])
+    report["cleared"] = attempt(ops.clear, folder=first["between"]["folder"])
+    report["cleared"]["gone"] = not (runs_folder() / first["between"]["folder"]).exists()
+    report["runs"] = sorted(p.name for p in runs_folder().iterdir())
+    (out / "restarted.json").write_text(json.dumps(report, indent=1))
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    (restarted if sys.argv[2:] == ["--restarted"] else main)(sys.argv[1])

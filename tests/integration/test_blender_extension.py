@@ -1,7 +1,8 @@
 """The Blender extension in real Blender 5.0.1 (.venv-blender): installed from the zip that
 ``vdm-mitsuba blender-extension`` builds with Blender's own installer, enabled, and used as a
-script would (blender_extension_driver.py, one Blender process for every check, its user
-folder a temporary one). Skipped without Blender, failed instead under VDM_REQUIRE_BLENDER=1."""
+script would (blender_extension_driver.py: one Blender process for every check, its user
+folder a temporary one, then a second on the same folders, as Blender started again).
+Skipped without Blender, failed instead under VDM_REQUIRE_BLENDER=1."""
 import json
 import os
 import re
@@ -14,7 +15,7 @@ import numpy as np
 import pytest
 from test_blender import blender_python
 
-from vdm_mitsuba.blender.extension import build_extension, default_executable, panel_options
+from vdm_mitsuba.blender.extension import SHARED, build_extension, built, default_executable, panel_options
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.export import export_brush
@@ -36,35 +37,45 @@ def extension(tmp_path_factory, tiny_model):
     vertices, faces = builtin_mesh("plane")
     np.save(tmp / "plane_vertices.npy", vertices)
     np.save(tmp / "plane_faces.npy", faces)
-    imports, library = tmp / "imports", tmp / "library"
-    imports.mkdir()
-    library.mkdir()
+    imports, library, flagged = tmp / "imports", tmp / "library", tmp / "size=2 device=cpu --x"
+    for folder in (imports, library, flagged):
+        folder.mkdir()
+    (flagged / "bad.exr").write_bytes(b"not an EXR")  # a path that reads like flags reaches the report as it is
     shutil.copy(ROOT / "scenes" / "leaning_bump.exr", imports / "bump.exr")
     write_exr(imports / "horn.exr", spike_vdm(128)[..., [0, 2, 1]] * np.float32([-1, 1, 1]))  # the authors' axes
     (imports / "horn.toml").write_text('[guidance]\nprompt = "a spiral  horn"\n')
     spec = {"zip": str(tmp / "vdm-mitsuba.zip"), "out": str(tmp), "model": str(tiny_model), "library": str(library),
             "imports": [str(imports / "bump.exr"), str(imports / "horn.exr")],
-            "missing": str(tmp / "nowhere" / "vdm-mitsuba"),
+            "missing": str(tmp / "nowhere" / "vdm-mitsuba"), "flagged": str(flagged / "bad.exr"),
             "plane": {"vertices": str(tmp / "plane_vertices.npy"), "faces": str(tmp / "plane_faces.npy"),
                       "dabs": [{"location": d.location, "radius": d.radius, "strength": d.strength} for d in DABS]}}
     (tmp / "spec.json").write_text(json.dumps(spec))
     # one thread: the tiny model's runs are quicker, and the same in every process (SPEC section 6)
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp / "blender"), OMP_NUM_THREADS="1")
-    done = subprocess.run([python, str(DRIVER), str(tmp / "spec.json")], env=env, capture_output=True, text=True,
-                          timeout=900)
-    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    for session in ([], ["--restarted"]):  # the second: Blender started again on the same folders
+        done = subprocess.run([python, str(DRIVER), str(tmp / "spec.json"), *session], env=env, capture_output=True,
+                              text=True, timeout=900)
+        assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     with np.load(tmp / "arrays.npz") as arrays:
         return {"report": json.loads((tmp / "report.json").read_text()), "arrays": dict(arrays), "tmp": tmp,
-                "imports": imports}
+                "imports": imports, "restarted": json.loads((tmp / "restarted.json").read_text())}
 
 
-def test_zip_holds_the_add_on_and_the_brush_settings(tmp_path):
+def test_zip_holds_the_add_on_and_what_it_shares_with_the_package(tmp_path):
+    """The brush settings, names and sizes and the errors' wording are the package's own modules;
+    options, limits, the snapshot interval and the run folder's file names its tables'."""
     assert main(["blender-extension", "--out", str(tmp_path / "x.zip")]) == 0
     with zipfile.ZipFile(tmp_path / "x.zip") as archive:
         manifest = archive.read("blender_manifest.toml").decode()
-        assert archive.read("blender_assets.py") == (ROOT / "vdm_mitsuba" / "blender" / "assets.py").read_bytes()
-        built = json.loads(archive.read("built.json"))
-        assert built["executable"] == str(default_executable()) and built["options"] == panel_options()
+        for module, name in SHARED.items():
+            assert archive.read(name) == Path(module.__file__).read_bytes(), name
+        assert set(SHARED.values()) == {"blender_assets.py", "naming.py", "wording.py"}
+        described = json.loads(archive.read("built.json"))
+        assert described == built(default_executable()) and described["options"] == panel_options()
+        assert described["executable"] == str(default_executable())
+        assert (described["fit_resolution"]["min"], described["fit_resolution"]["max"]) == (8, None)
+        assert described["snapshot_every"]["default"] == 500
+        assert described["run_files"] == {"status": ".status.json", "stop": ".stop"}
         assert "__init__.py" in archive.namelist()
     assert 'type = "add-on"' in manifest and 'blender_version_min = "4.3.0"' in manifest
     assert 'license = ["SPDX:GPL-3.0-or-later"]' in manifest
@@ -77,15 +88,17 @@ def test_installed_with_blenders_installer(extension):
     assert report["runs_folder"].startswith(str(extension["tmp"] / "blender"))  # not the user's configuration
 
 
+# What the add-on reports, whole: the CLI's errors worded with the operator's own fields' labels.
 BAD = {
     "no object": "Brush from sculpt: no active object: select the sculpted mesh",
     "not a mesh": "Brush from text: 'Empty' is not a mesh (its type is EMPTY): select the sculpted mesh",
-    "refused by fit": ("vdm-mitsuba fit: error: sculpt.ply: expected a mesh with triangles, "
-                       "found 3 vertices and 0 faces"),
+    "refused by fit": "Brush from Sculpt: sculpt.ply: expected a mesh with triangles, found 3 vertices and 0 faces",
     "missing executable": "could not start (No such file or directory): set its path in Preferences > Add-ons > "
                           "vdm-mitsuba (your checkout's .venv/bin/vdm-mitsuba)",
-    "prompt syntax": "vdm-mitsuba generate: error: prompt 'A (horn': unbalanced parentheses, a '(' without its ')'; "
+    "prompt syntax": "Brush from Text: Prompt 'A (horn': unbalanced parentheses, a '(' without its ')'; "
                      "weighting syntax is word+, word++, word-, (some words)1.3",
+    "setting": "Brush from Text: Guidance scale (CFG) = 0.0: expected a number in (0, 1000]",
+    "hint": "Brush from Text: Device cuda: no CUDA device is available here; use Device = 'cpu'",
 }
 
 
@@ -107,13 +120,22 @@ def test_bad_input_is_one_line_and_leaves_nothing(extension, case):
     outcome = extension["report"]["bad"][case]
     error = outcome["error"]
     assert error.startswith("Error: ") and BAD[case] in error and "\n" not in error, error
+    if case not in ("missing executable",):
+        assert error == f"Error: {BAD[case]}"
     assert outcome["new_brushes"] == [] and outcome["new_runs"] == []
+
+
+def test_a_path_that_reads_like_flags_reaches_the_report_unchanged(extension):
+    flagged = extension["tmp"] / "size=2 device=cpu --x" / "bad.exr"
+    outcome = extension["report"]["bad"]["flagged path"]
+    assert outcome["error"].startswith(f"Error: Import VDM: {flagged}: expected an OpenEXR image ("), outcome
+    assert "\n" not in outcome["error"] and outcome["new_brushes"] == [] and outcome["new_runs"] == []
 
 
 def test_panel_shows_the_prompt_weights_or_the_syntax_error(extension):
     weights = extension["report"]["weights"]
     assert weights["good"] == "A ×1  ·  horn ×1.21  ·  of a deer ×1"
-    assert weights["bad"] == ("Syntax: prompt 'A (horn': unbalanced parentheses, a '(' without its ')'; "
+    assert weights["bad"] == ("Syntax: Prompt 'A (horn': unbalanced parentheses, a '(' without its ')'; "
                               "weighting syntax is word+, word++, word-, (some words)1.3")
 
 
@@ -127,9 +149,10 @@ def check_brush(brush, name, source_name):
 
 def test_brush_from_sculpt_sculpts_as_stamp_does(extension, tmp_path):
     sculpt = extension["report"]["sculpt"]
-    assert sculpt["result"] == ["FINISHED"] and sculpt["new_brushes"] == ["Sculpt"] and len(sculpt["new_runs"]) == 1
-    assert sculpt["active"] == "Sculpt" and sculpt["mode"] == "SCULPT"
-    check_brush(sculpt["brush"], "Sculpt", "Sculpt.exr")
+    # named as its EXR is (the package's slug of the object's name), so a library of it names it alike
+    assert sculpt["result"] == ["FINISHED"] and sculpt["new_brushes"] == ["sculpt"] and len(sculpt["new_runs"]) == 1
+    assert sculpt["active"] == "sculpt" and sculpt["mode"] == "SCULPT"
+    check_brush(sculpt["brush"], "sculpt", "sculpt.exr")
     source = Path(sculpt["brush"]["source"])
     # the run folder is one the CLI reads: its config names the exported sculpt wherever it is run
     assert f'target = "{source.parent / "sculpt.ply"}"' in source.with_suffix(".toml").read_text()
@@ -183,7 +206,7 @@ def test_import_makes_brushes_in_the_chosen_channels(extension, tmp_path):
 
 def test_library_holds_the_files_brushes_as_they_are(extension):
     library = extension["report"]["library"]
-    names = ["A horn++ of a deer", "Sculpt", "a spiral horn", "bump"]
+    names = ["A horn++ of a deer", "a spiral horn", "bump", "sculpt"]
     assert library["result"] == ["FINISHED"] and library["listed"] == names
     assert library["image_differences"] == {name: 0.0 for name in names}
     assert library["new_runs"] == []  # its work folder is gone; the library is in the registered folder
@@ -199,16 +222,40 @@ def test_background_run_reports_progress_to_its_end(extension):
     assert Path(background["snapshot"]).name == "iter_000040.png"
 
 
-def test_cancel_keeps_the_checkpoint_and_resume_ends_as_an_uninterrupted_run(extension):
-    report = extension["report"]
-    cancelled, resumed = report["cancelled"], report["resumed"]
-    assert cancelled["state"] == "cancelled" and cancelled["checkpoint_kept"]
-    assert re.fullmatch(r"cancelled at iteration \d+; checkpoint kept: Resume continues", cancelled["message"])
+def test_cancel_is_a_stop_file_and_the_checkpoint_is_kept(extension):
+    cancelled = extension["report"]["cancelled"]
+    assert cancelled["stop_file"] and not cancelled["stop_file_after"]  # asked through the run folder, answered
+    assert cancelled["state"] == "interrupted" and cancelled["checkpoint_kept"]
+    status = cancelled["status"]  # the run folder's own record of it
+    assert status["state"] == "interrupted" and status["checkpoint"] == cancelled["checkpoint"]
+    assert status["iteration"] >= 6
+    assert cancelled["message"] == f"stopped at iteration {status['iteration']}; checkpoint kept: Resume continues"
+
+
+def test_blender_started_again_lists_the_run_and_resumes_it_to_the_uninterrupted_brush(extension):
+    """The run resumed in the first session was running when that Blender quit: quitting asked
+    it to stop (its stop file), and the next Blender finds it in the runs folder and resumes it
+    to exactly the brush an uninterrupted run makes."""
+    first, again = extension["report"], extension["restarted"]
+    quit_run = first["quit"]
+    assert first["resumed"]["result"] == ["FINISHED"] and quit_run["state"] == "running" and quit_run["iteration"] >= 11
+    assert again["listed"][quit_run["folder"]] in ("running", "interrupted")
+    assert again["listed"][first["between"]["folder"]] == "interrupted"
+    assert again["quit_run"]["state"] == "interrupted", again["quit_run"]
+    assert re.fullmatch(r"stopped at iteration \d+; checkpoint kept: Resume continues", again["quit_run"]["message"])
+    resumed = again["resumed"]
     assert resumed["result"] == ["FINISHED"] and resumed["state"] == "done" and resumed["brush"] == resumed["exr"]
-    assert resumed["exr"] != report["background"]["exr"]
-    np.testing.assert_array_equal(read_exr(resumed["exr"]), read_exr(report["background"]["exr"]))
-    # the run folders left: one per brush made (the cancelled one resumed), none for checks or failures
-    assert len(report["runs"]) == 5
+    assert resumed["exr"] != first["background"]["exr"]
+    np.testing.assert_array_equal(read_exr(resumed["exr"]), read_exr(first["background"]["exr"]))
+
+
+def test_a_run_stopped_between_its_commands_is_cleared(extension):
+    between, again = extension["report"]["between"], extension["restarted"]
+    assert between["state"] == "interrupted" and between["step"] == 1
+    assert between["message"] == "stopped between its commands; Resume runs it again"
+    assert again["cleared"]["result"] == ["FINISHED"] and again["cleared"]["gone"]
+    # the run folders left: one per brush made, none for checks, failures or the cleared run
+    assert len(extension["report"]["runs"]) == 6 and len(again["runs"]) == 5
 
 
 def test_panel_offers_every_way_to_a_brush_and_the_run(extension):
@@ -217,13 +264,14 @@ def test_panel_offers_every_way_to_a_brush_and_the_run(extension):
     drawn = extension["report"]["panel_draw"]
     operators = [d[1] for d in drawn if d[0] == "operator"]
     assert operators == ["vdm_mitsuba.brush_from_sculpt", "vdm_mitsuba.brush_from_text", "vdm_mitsuba.import_vdm",
-                         "vdm_mitsuba.save_library", "vdm_mitsuba.resume"]
+                         "vdm_mitsuba.save_library", "vdm_mitsuba.resume", "vdm_mitsuba.clear"]
     passed = {d[2] for d in drawn if d[0] == "set" and d[1] == "vdm_mitsuba.brush_from_text"}
     assert {"prompt", "model", "iterations", "resolution", "init_from_sculpt", "mask_group", "mask_ratio"} <= passed
     assert ["prop", "mask_group", "vertex_groups"] in drawn and ["prop", "mask_ratio"] in drawn
     assert ["label", extension["report"]["weights"]["good"]] in drawn
     cancelled = extension["report"]["cancelled"]
-    assert ["label", f"A dragon scale surface: cancelled: {cancelled['message']}"] in drawn
+    assert ["label", f"A dragon scale surface: interrupted: {cancelled['message']}"] in drawn
+    assert ["set", "vdm_mitsuba.resume", "folder"] in drawn and ["set", "vdm_mitsuba.clear", "folder"] in drawn
     image = next(d[1] for d in drawn if d[0] == "image")
     assert Path(image).parent == Path(cancelled["checkpoint"]).parent / "brush_snapshots"
 

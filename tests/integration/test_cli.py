@@ -1,4 +1,5 @@
 """Bad input to ``vdm-mitsuba fit``: a one-line error naming it, exit status 2, nothing written."""
+import json
 import tomllib
 
 import numpy as np
@@ -111,7 +112,9 @@ def test_missing_target(tmp_path, capsys):
 def test_good_run_writes_vdm_and_config(tmp_path, capsys, target):
     code, out = run_fit(tmp_path, target, "--iterations", "2")
     assert code == 0
-    assert sorted(p.name for p in out.parent.iterdir()) == ["brush.exr", "brush.toml"]
+    assert sorted(p.name for p in out.parent.iterdir()) == ["brush.exr", "brush.status.json", "brush.toml"]
+    status = json.loads((out.parent / "brush.status.json").read_text())  # what a client of the run folder reads
+    assert (status["state"], status["iteration"], status["total"], status["checkpoint"]) == ("done", 2, 2, None)
     assert "wrote" in capsys.readouterr().out
     written = tomllib.loads((out.parent / "brush.toml").read_text())
     import torch
@@ -119,3 +122,41 @@ def test_good_run_writes_vdm_and_config(tmp_path, capsys, target):
     assert written["result"] == {"skipped_steps": 0, "threads": torch.get_num_threads()}  # the run's, recorded
     config = RunConfig.load(out.parent / "brush.toml")
     assert RunConfig.from_dict(tomllib.loads(config.to_toml({"skipped_steps": 3}))) == config
+
+
+# One error of each kind, in the API's words (its keywords) and the CLI's (the flags of fit's own parser).
+KINDS = {
+    "setting": ({"render_res": 4}, ["--render-res", "4"], "render_res = 4: expected an integer of at least 8",
+                "--render-res 4: expected an integer of at least 8"),
+    "hint": ({"device": "cuda"}, ["--device", "cuda"],
+             "device cuda: no CUDA device is available here; use device='cpu'",
+             "--device cuda: no CUDA device is available here; use --device cpu"),
+}
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_one_error_of_each_kind_through_the_api_and_the_cli(tmp_path, capsys, target, kind):
+    import vdm_mitsuba as vm
+
+    keywords, flags, api_words, cli_words = KINDS[kind]
+    with pytest.raises(vm.InputError) as raised:
+        vm.fit(target, out=tmp_path / "api.exr", resolution=8, iterations=1, **keywords)
+    assert str(raised.value) == api_words
+    code, out = run_fit(tmp_path, target, *flags)
+    assert capsys.readouterr().err == f"vdm-mitsuba fit: error: {cli_words}\n" and code == 2
+    assert list(out.parent.iterdir()) == [] and not (tmp_path / "api.status.json").exists()
+
+
+@pytest.mark.parametrize("folder", ["size=2", "device=cpu", "--x"])
+def test_a_path_that_reads_like_flags_reaches_the_message_as_it_is(tmp_path, capsys, folder):
+    """A path is the user's text: no keyword in it becomes a flag (--size 2, --device cpu)."""
+    import vdm_mitsuba as vm
+
+    broken = tmp_path / folder / "b.exr"
+    broken.parent.mkdir()
+    broken.write_bytes(b"not an EXR")
+    with pytest.raises(vm.InputError) as raised:
+        vm.fit(broken, resolution=8)
+    assert str(raised.value).startswith(f"{broken}: expected an OpenEXR image")
+    code, _ = run_fit(tmp_path, broken)
+    assert code == 2 and capsys.readouterr().err == f"vdm-mitsuba fit: error: {raised.value}\n"

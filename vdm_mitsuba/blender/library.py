@@ -29,6 +29,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..files import atomic_path, check_output_path, read_exr
+from ..naming import brush_name
 from . import assets
 
 TEMPLATE = '''\
@@ -126,11 +127,6 @@ def find_blender_python() -> str:
                      "(it makes .venv-blender) or set VDM_BLENDER_PYTHON")
 
 
-def brush_name(exr, prompt: str | None) -> str:
-    """A brush's name: its prompt (whitespace collapsed) when it has one, else the EXR's file stem."""
-    return " ".join(prompt.split()) if prompt else Path(exr).stem
-
-
 def default_catalog(vdm: np.ndarray) -> str:
     """'geometric structures' when the (R, R, 3) brush displaces anything by STRUCTURE_HEIGHT brush
     radii or more (horns, ears: the paper starts these from a raised shape), else 'surface details'
@@ -142,8 +138,8 @@ def check_catalog(path: str) -> str:
     """A catalog path as Blender writes it: parts joined by '/', none empty, no ':' or line breaks."""
     parts = [part.strip() for part in path.replace("\\", "/").split("/")]
     if not all(parts) or re.search(r"[:\r\n]", path):
-        raise InputError(f"catalog = {path!r}: expected a catalog path like 'Text2VDM/horns' "
-                         "(parts separated by '/', none empty, no ':')", "catalog")
+        raise InputError.bad_value("catalog", path, "a catalog path like 'Text2VDM/horns' "
+                                   "(parts separated by '/', none empty, no ':')")
     return "/".join(parts)
 
 

@@ -5,10 +5,10 @@ Run settings come, lowest first, from the dataclass defaults, the command's own 
 """
 import argparse
 import sys
+from pathlib import Path
 
 from ..errors import exit_status
 from ..progress import quiet_libraries
-from .args import flag_message
 from .batch import BATCH_COMMANDS, add_batch_command
 from .brush import BRUSH_COMMANDS, add_brush_commands
 from .doctor import DOCTOR_COMMANDS, add_doctor_command
@@ -32,19 +32,28 @@ COMMANDS = {name: run for _, commands in REGISTRY for name, run in commands.item
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="vdm-mitsuba", description="Vector displacement map (VDM) sculpting brushes.")
+    parser.add_argument("--error-json", type=Path, metavar="FILE",
+                        help="on bad input, also write the error's fields to FILE as JSON (keyword, value, "
+                             "expected, hints, words), for a program that runs this command to word it")
     commands = parser.add_subparsers(dest="command", required=True)
     for add_commands, _ in REGISTRY:
         add_commands(commands)
     return parser
 
 
+def command_parsers(parser: argparse.ArgumentParser) -> dict:
+    """Each command's own parser, by name."""
+    return next(action for action in parser._actions if isinstance(action, argparse._SubParsersAction)).choices
+
+
 def main(argv=None) -> int:
     quiet_libraries()  # before any command imports the libraries
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     to_continue = ("rerun the same command to continue (finished brushes are kept)" if args.command == "batch"
                    else "rerun the same command with --resume to continue")
     return exit_status(f"vdm-mitsuba {args.command}", lambda: COMMANDS[args.command](args), to_continue,
-                       "no output was written", lambda err: flag_message(err, args.command))
+                       "no output was written", command_parsers(parser)[args.command], args.error_json)
 
 
 if __name__ == "__main__":

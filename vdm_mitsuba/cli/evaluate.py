@@ -16,7 +16,8 @@ def add_eval_command(commands) -> None:
     parser.add_argument("--prompt", action="append", help="the text each brush is scored against: once for all, "
                         "or once per brush in order (default: BRUSH.toml's [guidance] prompt)")
     parser.add_argument("--clip", default=DEFAULT_CLIP, help=f"CLIP hub id or local folder (default {DEFAULT_CLIP})")
-    parser.add_argument("--no-clip", action="store_true", help="leave the CLIP score out (no model needed)")
+    parser.add_argument("--no-clip", dest="clip", action="store_const", const=None,
+                        help="leave the CLIP score out (no model needed)")
     parser.add_argument("--views", type=integer, default=VIEWS,
                         help=f"shaded views per brush for CLIP (default {VIEWS})")
     parser.add_argument("--size", type=integer, default=SIZE, help=f"pixels per view (default {SIZE})")
@@ -26,7 +27,7 @@ def add_eval_command(commands) -> None:
 
 
 def run_eval(args) -> int:
-    report = evaluate(args.brushes, args.prompt, None if args.no_clip else args.clip, args.views, args.size,
+    report = evaluate(args.brushes, args.prompt, args.clip, args.views, args.size,
                       args.device, args.out)
     print(markdown_table(report["brushes"]), end="")
     json_path, md_path = report_paths(args.out)

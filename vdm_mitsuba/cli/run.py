@@ -3,10 +3,10 @@ passed to the Python API as keywords; the progress bar and the messages are the 
 import argparse
 from pathlib import Path
 
-from ..api import SNAPSHOT_EVERY
-from ..config import run_options
+from ..config import SNAPSHOT_EVERY, run_options
+from ..errors import spoken
 from ..progress import ProgressBar
-from .args import flag_hints, integer, option_type
+from .args import integer, option_type
 
 
 def add_run_settings(parser, command: str):
@@ -84,9 +84,9 @@ def run_fit(args) -> int:
         progress.close()
     info, distance = brush.info, brush.info["distance"]
     if info["frame"]:
-        print(f"{args.target}: {flag_hints(info['frame'])}")
+        print(f"{args.target}: {spoken(info['frame'])}")
     stretch = "" if info["stretch"] is None else f"; the map's worst stretch {info['stretch']:.3g}x"
-    print(f"{flag_hints(info['note'])}{stretch}; wrote {args.out} and {args.out.with_suffix('.toml')}; "
+    print(f"{spoken(info['note'])}{stretch}; wrote {args.out} and {args.out.with_suffix('.toml')}; "
           f"distance to the target over its displaced region: mean {distance['mean']:.4g}, "
           f"max {distance['max']:.4g} brush radii; "
           f"self-intersecting faces {100 * info['self_intersection']:.2f} %")

@@ -6,6 +6,7 @@ import threading
 from pathlib import Path
 
 from ..errors import InputError
+from ..wording import Words, named
 from .args import integer
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
@@ -25,17 +26,18 @@ def add_studio_command(commands) -> None:
     studio.add_argument("--device", choices=["cpu", "cuda"], help="the forms' default device (default the CLI's)")
     studio.add_argument("--clip", default=DEFAULT_CLIP, help="CLIP hub id or local folder for the library's "
                         f"geometry CLIP score, loaded at the first Evaluate, on --device (default {DEFAULT_CLIP})")
-    studio.add_argument("--no-clip", action="store_true", help="the library's Evaluate leaves the CLIP score out")
+    studio.add_argument("--no-clip", dest="clip", action="store_const", const=None,
+                        help="the library's Evaluate leaves the CLIP score out")
 
 
 def run_studio(args) -> int:
     if not 0 <= args.port < 65536:
-        raise InputError(f"--port {args.port}: expected a port number in 0..65535")
+        raise InputError(Words(named("port", args.port), ": expected a port number in 0..65535"))
     if args.out.exists() and not args.out.is_dir():
-        raise InputError(f"--out {args.out}: expected a folder")
+        raise InputError(Words(named("out", args.out), ": expected a folder"))
     from ..studio import Studio
 
-    studio = Studio(args.out, args.model, args.device, None if args.no_clip else args.clip)
+    studio = Studio(args.out, args.model, args.device, args.clip)
     address = studio.launch(args.host, args.port)
     print(f"vdm-mitsuba studio: {address} (runs in {studio.out}); Ctrl-C to stop", flush=True)
     if args.host not in LOOPBACK:

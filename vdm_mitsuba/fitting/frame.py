@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..wording import Words, hint
 
 # Blender's exporters' names (NEGATIVE_Y for -Y: a flag's value cannot start with a dash)
 UP_AXES = ("auto", "X", "Y", "Z", "NEGATIVE_X", "NEGATIVE_Y", "NEGATIVE_Z")
@@ -49,26 +50,27 @@ class Frame:
 
     up: the file's axis that becomes +Z.  centre: (3,) file units.  unit: file units per radius.
     as_is: the file is in brush space already and its positions are used unchanged.
-    line: what was read, in one line for the user.
+    line: what was read, in one line for the user (Words: its keywords named by each door).
     """
 
     up: str
     centre: tuple
     unit: float
     as_is: bool
-    line: str
+    line: Words
 
     @classmethod
-    def as_it_is(cls, line: str) -> "Frame":
+    def as_it_is(cls, line: Words) -> "Frame":
         return cls("Z", (0.0, 0.0, 0.0), 1.0, True, line)
 
     @classmethod
     def kept(cls, up: str) -> "Frame":
         """The frame of ``mesh_frame='brush'``: the file's units and placement, turned from ``up``."""
         if up in ("auto", "Z"):
-            return cls.as_it_is("read as brush space, as it is (mesh_frame='brush')")
+            return cls.as_it_is(Words("read as brush space, as it is (", hint("mesh_frame", "brush"), ")"))
         return cls(up, (0.0, 0.0, 0.0), 1.0, False,
-                   f"read as brush space turned from {_label(up)} up (mesh_frame='brush' up_axis='{up}')")
+                   Words(f"read as brush space turned from {_label(up)} up (", hint("mesh_frame", "brush"), " ",
+                         hint("up_axis", up), ")"))
 
     def to_brush(self, vertices: np.ndarray) -> np.ndarray:
         """(V, 3) float32 brush-space positions of the file's ``vertices`` (V, 3)."""
@@ -99,9 +101,9 @@ def read_frame(name: str, vertices: np.ndarray, faces: np.ndarray, up_axis: str 
     welded, welded_faces, _ = weld(vertices, faces)
     loops = igl.boundary_loop_all(welded_faces)
     if not loops:
-        raise InputError(f"{name}: a closed mesh (no boundary), so no sculpted plane to read the brush's frame from; "
-                         "expected a displaced plane with its border at rest, or mesh_frame='brush' for a mesh "
-                         "already in brush space")
+        raise InputError(Words(f"{name}: a closed mesh (no boundary), so no sculpted plane to read the brush's frame "
+                               "from; expected a displaced plane with its border at rest, or ",
+                               hint("mesh_frame", "brush"), " for a mesh already in brush space"))
     rings = [np.asarray(welded[loop], np.float64) for loop in loops]
     areas = [0.5 * np.cross(r - r.mean(0), np.roll(r, -1, axis=0) - r.mean(0)).sum(0) for r in rings]
     outer = int(np.argmax([np.linalg.norm(a) for a in areas]))
@@ -130,15 +132,15 @@ def read_frame(name: str, vertices: np.ndarray, faces: np.ndarray, up_axis: str 
                          "(a brush is zero at its edge)")
     middle = np.array([*(lo + hi) / 2, height])
     if up == "Z" and np.abs(middle).max() <= FLAT and BRUSH_SPAN[0] <= half <= BRUSH_SPAN[1]:
-        return Frame.as_it_is(f"Z-up mesh in brush space ({_number(2 * half)} radii wide, centred on the origin): "
-                              "read as it is")
+        return Frame.as_it_is(Words(f"Z-up mesh in brush space ({_number(2 * half)} radii wide, centred on the "
+                                    "origin): read as it is"))
     centre = rotation(up).T @ middle
     round_ = np.linalg.norm(turned[:, :2] - middle[:2], axis=1).max() < 1.02 * half  # a square's corners: 1.41
     names = ["".join(("-" if row[k] < 0 else "") + "xyz"[k] for k in range(3) if row[k]) for row in rotation(up)]
-    known = f" (up_axis={up_axis!r})" if up_axis != "auto" else KNOWN.get(up, "")
-    line = (f"{_label(up)}-up mesh{known}, {'round, ' if round_ else ''}{_number(2 * half)} units wide at "
-            f"({', '.join(_number(c) for c in centre)}): read into brush space as X = {names[0]}, Y = {names[1]}, "
-            f"Z = {names[2]}, 1 radius = {_number(half)} unit{'' if half == 1 else 's'}")
+    known = Words(" (", hint("up_axis", up_axis), ")") if up_axis != "auto" else KNOWN.get(up, "")
+    line = Words(f"{_label(up)}-up mesh", known, f", {'round, ' if round_ else ''}{_number(2 * half)} units wide at "
+                 f"({', '.join(_number(c) for c in centre)}): read into brush space as X = {names[0]}, "
+                 f"Y = {names[1]}, Z = {names[2]}, 1 radius = {_number(half)} unit{'' if half == 1 else 's'}")
     return Frame(up, tuple(float(c) for c in centre), half, False, line)
 
 

@@ -9,6 +9,7 @@ import numpy as np
 from ..config import RunConfig
 from ..meshes import weld
 from ..vdm import zero_border
+from ..wording import Words, hint, named
 from .bake import UVError, bake
 from .frame import border_vertices
 from .mapping import disk_problem, harmonic_uvs, worst_stretch
@@ -22,7 +23,7 @@ class Route(NamedTuple):
 
     config: RunConfig
     vdm: np.ndarray | None
-    note: str
+    note: Words
     stretch: float | None
 
 
@@ -35,7 +36,8 @@ def choose_route(config: RunConfig, target: Target) -> Route:
     if target.frame is not None and fit.mesh_frame == "auto":  # recorded, so --config reads it alike
         config = dataclasses.replace(config, fit=dataclasses.replace(fit, up_axis=target.frame.up))
     if fit.method == "optimise":
-        return Route(with_method(config, "optimise"), None, "optimised (method='optimise')", None)
+        return Route(with_method(config, "optimise"), None, Words("optimised (", hint("method", "optimise"), ")"),
+                     None)
     reasons = []
     for method, mapped in (("bake", own_map), ("parameterise", computed_map)):
         if fit.method not in ("auto", method):
@@ -45,16 +47,16 @@ def choose_route(config: RunConfig, target: Target) -> Route:
             vdm = zero_border(bake(vertices, faces, uvs, config.grid.resolution, cover=method == "bake"))
             if method == "bake":
                 check_uv_border(target)
-            why = reasons[0] if reasons else "method='parameterise'"
-            note = ("baked from the mesh's UVs (exact)" if method == "bake" else
-                    f"baked through a computed parameterisation (exact; {why})")
+            why = reasons[0] if reasons else Words(hint("method", "parameterise"))
+            note = (Words("baked from the mesh's UVs (exact)") if method == "bake" else
+                    Words("baked through a computed parameterisation (exact; ", why, ")"))
             return Route(with_method(config, method), vdm, note, worst_stretch(vertices, faces, uvs))
         except UVError as err:
             if fit.method == method:
-                raise UVError(f"method {method}: {fit.target or 'the target'}: {err}", "method") from None
+                raise UVError(Words(named("method", method), f": {fit.target or 'the target'}: {err}")) from None
             reasons.append(str(err))
     why = "; ".join(dict.fromkeys(reasons))
-    return Route(with_method(config, "optimise"), None, f"optimised: no exact bake, {why}", None)
+    return Route(with_method(config, "optimise"), None, Words(f"optimised: no exact bake, {why}"), None)
 
 
 NOT_A_MESH = "the target is a VDM image, not a mesh with UVs"

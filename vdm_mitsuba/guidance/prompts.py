@@ -6,8 +6,8 @@ the plain guidances refuse it rather than silently drop it.
 
 Compel parses almost anything without complaint (``(horn`` becomes the literal text "(horn",
 ``(horn)x1`` becomes "horn x1", A1111's ``(horn:1.3)`` becomes "horn:1 . 3" at weight 1), so
-``check_syntax`` checks it first and names what it expected. ``flag`` in the checks is the name
-an error starts with: an API keyword such as ``prompt``, which the CLI turns into its flag.
+``check_syntax`` checks it first and names what it expected. ``flag`` in the checks is the
+keyword an error names first (``prompt``, ``negative_prompt``), which each door names its own way.
 """
 import functools
 import re
@@ -15,6 +15,7 @@ import re
 import torch
 
 from ..errors import InputError
+from ..wording import Words, hint, named
 from .defaults import TEMPLATE
 from .models import DiffusionComponents
 
@@ -52,7 +53,8 @@ def apply_template(prompt: str, use_template: bool = True) -> str:
 def check_prompt(prompt: str, flag: str) -> None:
     """Refuse an empty or blank prompt."""
     if not isinstance(prompt, str) or not prompt.strip():
-        raise InputError(f"{flag} {prompt!r}: expected a non-empty text", flag)
+        raise InputError(Words(named(flag, prompt, repr(prompt)), ": expected a non-empty text"),
+                         expected="a non-empty text")
 
 
 def check_guidance_prompt(prompt: str, guidance: str, flag: str = "prompt") -> None:
@@ -62,15 +64,15 @@ def check_guidance_prompt(prompt: str, guidance: str, flag: str = "prompt") -> N
     if guidance == "se-sds":
         check_syntax(prompt, flag)
     elif has_weighting(prompt):
-        raise InputError(f"{flag} {prompt!r}: weighting syntax (word+, (words)1.3) needs "
-                         f"guidance='se-sds', {guidance} takes plain text", flag)
+        raise InputError(Words(named(flag, prompt, repr(prompt)), ": weighting syntax (word+, (words)1.3) needs ",
+                               hint("guidance", "se-sds"), f", {guidance} takes plain text"))
 
 
 def check_syntax(text: str, flag: str) -> None:
     """Refuse weighting syntax that Compel would misread without telling."""
     def fail(problem: str) -> None:
-        raise InputError(f"{flag} {text!r}: {problem}; weighting syntax is word+, word++, "
-                         "word-, (some words)1.3", flag)
+        raise InputError(Words(named(flag, text, repr(text)), f": {problem}; weighting syntax is word+, word++, "
+                               "word-, (some words)1.3"))
 
     if _OPERATORS.search(text):
         fail("Compel's .blend/.and/.swap/.attend/withLora operators are not supported")
@@ -124,9 +126,9 @@ def check_length(tokenizer, pieces: list[str], flag: str, prompt: str, templated
     limit = tokenizer.model_max_length
     count = 2 + sum(len(ids) for ids in tokenizer(pieces, add_special_tokens=False).input_ids)
     if count > limit:
-        raise InputError(f"{flag} {prompt!r}: {count} tokens"
-                         f"{' with the template' if templated else ''}, {count - limit} over "
-                         f"the text encoder's limit of {limit}", flag)
+        raise InputError(Words(named(flag, prompt, repr(prompt)), f": {count} tokens"
+                               f"{' with the template' if templated else ''}, {count - limit} over "
+                               f"the text encoder's limit of {limit}"))
 
 
 @torch.no_grad()

@@ -6,13 +6,13 @@ whole batch, asks the UNet for noise predictions under a few text embeddings and
 into a gradient on the latents. It never differentiates through the UNet.
 """
 import math
-import sys
 
 import torch
 import torch.nn.functional as F
 
-from ..errors import InputError
+from ..errors import InputError, say
 from ..step import Step
+from ..wording import Words, bare
 from . import prompts
 from .defaults import DEFAULT_MODEL, GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT
 from .models import DiffusionComponents
@@ -112,7 +112,7 @@ class ScoreDistillation:
     def __call__(self, step: Step) -> torch.Tensor:
         """The loss for this iteration's renders; its gradient reaches ``step.normals``."""
         if self.weights:  # said as guidance starts, after every input check: a refusal stays one line
-            print(self.weights, file=sys.stderr, flush=True)
+            say(self.weights)
             self.weights = ""
         latents = self.encode(step.normals, step.generator)
         grad, _ = self.latent_grad(latents.detach(), step.generator, step.progress)
@@ -152,13 +152,13 @@ def check_inputs(name: str, prompt: str, cfg_scale: float = 100.0, negative_prom
     before any run): the guidance name, the scale, the prompt and its weighting syntax. Each error
     names the API keyword (the CLI names the flag)."""
     if name not in GUIDANCE_NAMES:
-        raise InputError(f"guidance = {name!r}: expected one of {', '.join(GUIDANCE_NAMES)}", "guidance")
+        raise InputError.bad_value("guidance", name, f"one of {', '.join(GUIDANCE_NAMES)}")
     if not (isinstance(cfg_scale, (int, float)) and 0 < cfg_scale <= MAX_CFG_SCALE):
-        raise InputError(f"cfg_scale = {cfg_scale!r}: expected a number in (0, {MAX_CFG_SCALE:g}]", "cfg_scale")
+        raise InputError.bad_value("cfg_scale", cfg_scale, f"a number in (0, {MAX_CFG_SCALE:g}]")
     prompts.check_guidance_prompt(prompt, name, "prompt")
     if prompts.has_weighting(negative_prompt):
-        raise InputError(f"negative_prompt = {negative_prompt!r}: expected plain text, "
-                         "the negative prompt is not weighted", "negative_prompt")
+        raise InputError.bad_value("negative_prompt", negative_prompt, "plain text, the negative prompt is not "
+                                   "weighted")
 
 
 def make_guidance(name: str, components: DiffusionComponents, prompt: str,
@@ -174,8 +174,8 @@ def make_guidance(name: str, components: DiffusionComponents, prompt: str,
     check_inputs(name, prompt, cfg_scale, negative_prompt)
     prediction = components.scheduler.config.prediction_type
     if prediction != "epsilon":
-        raise InputError(f"model: expected an epsilon-prediction model such as "
-                         f"{DEFAULT_MODEL}, got {prediction!r}", "model")
+        raise InputError(Words(bare("model"), f": expected an epsilon-prediction model such as {DEFAULT_MODEL}, "
+                               f"got {prediction!r}"))
     tokenizer, text = components.tokenizer, prompts.apply_template(prompt, use_template)
     prompts.check_length(tokenizer, [negative_prompt], "negative_prompt", negative_prompt, False)
     if name == "se-sds":

@@ -31,10 +31,11 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from ..config import RunConfig, resolve_config
+from ..config import SNAPSHOT_EVERY, RunConfig, resolve_config
 from ..errors import InputError
 from ..files import check_output_path
-from .folder import SNAPSHOT_EVERY, RunFolder
+from ..wording import Words, bare, setting
+from .folder import RunFolder
 from .prompt_file import Entry, absolute
 
 RETRIES = 3  # times a brush whose worker died is started again (from its checkpoint)
@@ -52,7 +53,7 @@ def entry_configs(entries: list[Entry], config=None, **options) -> list[RunConfi
             run = resolve_config("generate", entry.prompt, config, **{**options, **entry.overrides})
             check_run("generate", run)
         except InputError as err:
-            raise InputError(f"{entry.where or entry.name}: {err}") from None
+            raise err.at(entry.where or entry.name) from None
         configs.append(run)
     return configs
 
@@ -111,7 +112,7 @@ def make_brush(entry: Entry, config: RunConfig, folder: Path, guide, half: bool 
         recorded_run("generate", config, run, guide, callback)
     except InputError as err:
         if run.resume:  # a checkpoint left by a run with other settings
-            raise InputError(f"{run.vdm.name}: {err}; delete it to start this brush afresh") from None
+            raise err.at(run.vdm.name, "; delete it to start this brush afresh") from None
         raise
     return brush_row(entry, run.vdm, round(time.perf_counter() - start, 2))
 
@@ -141,17 +142,18 @@ def ray_session(address: str):
     import logging
 
     if importlib.util.find_spec("ray") is None:
-        raise InputError("ray: Ray is not installed here; pip install 'vdm-mitsuba[ray]' (scripts/setup.sh does)",
-                         "ray")
+        raise InputError(Words(bare("ray"), ": Ray is not installed here; pip install 'vdm-mitsuba[ray]' "
+                               "(scripts/setup.sh does)"))
     if address != "auto":
         host, colon, port = address.rpartition(":")
         if not colon or not host or not port.isdigit():
-            raise InputError(f"ray = {address!r}: expected HOST:PORT of a Ray head (e.g. 10.0.0.5:6379) or auto", "ray")
+            raise InputError.bad_value("ray", address, "HOST:PORT of a Ray head (e.g. 10.0.0.5:6379) or auto")
         try:
             socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT).close()
         except OSError as err:
-            raise InputError(f"ray = {address!r}: no Ray cluster answers there ({err.strerror or err}); "
-                             "start one with 'ray start --head', or use 'auto'", "ray") from None
+            raise InputError(Words(setting("ray", address), f": no Ray cluster answers there "
+                                   f"({err.strerror or err}); start one with 'ray start --head', or use 'auto'")) \
+                from None
     import ray
 
     if address == "auto":  # 'local': a new Ray on this machine, never one found through RAY_ADDRESS
@@ -161,8 +163,8 @@ def ray_session(address: str):
         try:
             ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False, configure_logging=False)
         except (ConnectionError, ray.exceptions.AuthenticationError) as err:  # a port that is not a Ray head, a token
-            raise InputError(f"ray = {address!r}: expected a Ray cluster to join there "
-                             f"({str(err).splitlines()[0]})", "ray") from None
+            raise InputError.bad_value("ray", address, f"a Ray cluster to join there ({str(err).splitlines()[0]})") \
+                from None
     try:
         yield ray
     finally:
@@ -185,7 +187,7 @@ def run_on_ray(ray, jobs: list[tuple[Entry, RunConfig]], folder: Path, half: boo
             row = ray.get(done[0])
         except ray.exceptions.RayTaskError as err:
             if isinstance(err.cause, InputError):
-                raise InputError(f"{entry.where or entry.name}: {err.cause}") from None
+                raise err.cause.at(entry.where or entry.name) from None
             raise RuntimeError(f"{entry.name}: its task failed: {err.cause!r}") from None
         on_row(entry, row)
 
@@ -269,7 +271,7 @@ def check_outputs(entries: list[Entry], out, library) -> tuple[Path, Path | None
     at least one entry, no two brushes of one name, a writable NAME.blend."""
     folder = check_output_path(Path(out)).resolve()
     if folder.exists() and not folder.is_dir():
-        raise InputError(f"out = {str(out)!r}: expected a folder, found a file", "out")
+        raise InputError.bad_value("out", str(out), "a folder, found a file")
     if not entries:
         raise InputError("expected at least one prompt")
     repeated = sorted({e.name for e in entries if [x.name for x in entries].count(e.name) > 1})
@@ -280,7 +282,7 @@ def check_outputs(entries: list[Entry], out, library) -> tuple[Path, Path | None
         if library.parent.resolve() != folder:  # DIR itself is made later
             check_output_path(library)
         if library.suffix != ".blend":
-            raise InputError(f"library = {str(library)!r}: expected a file name ending in .blend", "library")
+            raise InputError.bad_value("library", str(library), "a file name ending in .blend")
     return folder, library
 
 
@@ -292,7 +294,7 @@ def check_library_sizes(entries: list[Entry], configs: list[RunConfig]) -> None:
         try:
             check_export_resolution(run.grid.resolution)
         except InputError as err:
-            raise InputError(f"library: {entry.where or entry.name}: {err}", "library") from None
+            raise InputError(Words(bare("library"), f": {entry.where or entry.name}: {err}")) from None
 
 
 def resuming(run: RunFolder) -> str:

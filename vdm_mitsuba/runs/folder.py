@@ -2,17 +2,17 @@
 
 A run with an ``out`` writes OUT.exr and its resolved config OUT.toml, each atomically. While
 it runs it can write snapshots (OUT_snapshots/iter_NNNNNN.exr and .png) and keeps a checkpoint
-(OUT.checkpoint.npz, or the one given) at each snapshot and whenever it stops early: Ctrl-C or
-SIGTERM finish the current iteration, save the checkpoint and raise ``Interrupted``; resuming
-continues from it to the same result as an uninterrupted run. A recorded run
-(vdm_mitsuba.runs.recorded) also keeps OUT.status.json (state, iteration, total, pid) and a preview
-OUT.png; ``RunFolder`` names them all.
+(OUT.checkpoint.npz, or the one given) at each snapshot and whenever it stops early: Ctrl-C,
+SIGTERM or a stop file OUT.stop (``RunFolder.request_stop``: any process, on any system) finish
+the current iteration, save the checkpoint and raise ``Interrupted``; resuming continues from
+it to the same result as an uninterrupted run. A recorded run (vdm_mitsuba.runs.recorded: every
+run with an ``out``, whichever door started it) keeps OUT.status.json (``Status``) as it goes,
+and a batch's or the studio's a preview OUT.png; ``RunFolder`` names them all.
 """
 import contextlib
 import dataclasses
 import json
 import os
-import re
 import signal
 import socket
 import threading
@@ -32,10 +32,10 @@ from ..initial import initial_vdm, load_mask
 from ..laplacian import mesh_laplacian
 from ..loop import Level, Optimisation, Schedule, coarse_to_fine
 from ..vdm import resample
+from ..wording import Words, bare
 
 # callback(iteration, loss, brush so far) -> False to stop the run (its checkpoint saved)
 Callback = Callable[[int, float, Brush], object]
-SNAPSHOT_EVERY = {"fit": 0, "generate": 500}  # each command's iterations between snapshots and checkpoints
 
 
 # A recorded run's states (its status file): waiting, going, stopped (with its checkpoint, if
@@ -45,14 +45,16 @@ STATES = (QUEUED, RUNNING, INTERRUPTED, DONE, FAILED)
 ENDED = (INTERRUPTED, DONE, FAILED)
 
 
-def slug(text: str) -> str:
-    """A file stem from a prompt or a name: 'A horn++ of a deer' -> 'a_horn_of_a_deer' (60 characters at most)."""
-    return re.sub(r"[^a-z0-9]+", "_", text.lower()).strip("_")[:60].rstrip("_") or "brush"
+# What a run folder's files are called beside OUT.exr (the Blender add-on reads them through built.json).
+STATUS_SUFFIX, STOP_SUFFIX, CHECKPOINT_SUFFIX = ".status.json", ".stop", ".checkpoint.npz"
 
 
 class Status(NamedTuple):
     """What OUT.status.json says of a recorded run: one of STATES, the iteration reached of
-    ``total``, the process and host running it, and a line for people (why it stopped, how close a fit came)."""
+    ``total``, the process and host running it, a line for people (why it stopped, how close a
+    fit came), the last loss, the latest snapshot (its EXR and the PNG of its views) and the
+    checkpoint while one is kept (absolute paths: a client reads them from its own folder), and
+    when it failed the reason (``InputError.fields``, or ``message`` alone for a crash)."""
 
     state: str
     iteration: int
@@ -60,6 +62,11 @@ class Status(NamedTuple):
     pid: int
     host: str
     message: str = ""
+    loss: float | None = None
+    snapshot: str | None = None
+    snapshot_views: str | None = None
+    checkpoint: str | None = None
+    reason: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -81,15 +88,15 @@ class RunFolder:
         if self.vdm is not None:
             out = check_output_path(self.vdm)
             if out.suffix.lower() != ".exr":
-                raise InputError(f"out = {str(out)!r}: expected a file name ending in .exr", "out")
+                raise InputError.bad_value("out", str(out), "a file name ending in .exr")
             object.__setattr__(self, "vdm", out)
         if self.checkpoint_path is not None:
             object.__setattr__(self, "checkpoint_path", check_output_path(self.checkpoint_path))
         if not (isinstance(self.snapshot_every, int) and self.snapshot_every >= 0):
-            raise InputError(f"snapshot_every = {self.snapshot_every!r}: expected 0 (none) or a positive count",
-                             "snapshot_every")
+            raise InputError.bad_value("snapshot_every", self.snapshot_every, "0 (none) or a positive count")
         if self.resume and self.checkpoint is None:
-            raise InputError("resume: expected a checkpoint to resume from (give out= or checkpoint=)", "resume")
+            raise InputError(Words(bare("resume"), ": expected a checkpoint to resume from (give out= or "
+                                   "checkpoint=)"))
 
     @property
     def config(self) -> Path | None:
@@ -99,7 +106,7 @@ class RunFolder:
     def checkpoint(self) -> Path | None:
         if self.checkpoint_path is not None:
             return self.checkpoint_path
-        return None if self.vdm is None else self.vdm.with_suffix(".checkpoint.npz")
+        return None if self.vdm is None else self.vdm.with_suffix(CHECKPOINT_SUFFIX)
 
     @property
     def snapshots(self) -> Path | None:
@@ -111,25 +118,61 @@ class RunFolder:
 
     @property
     def status_path(self) -> Path | None:
-        return None if self.vdm is None else self.vdm.with_suffix(".status.json")
+        return None if self.vdm is None else self.vdm.with_suffix(STATUS_SUFFIX)
+
+    @property
+    def stop_path(self) -> Path | None:
+        return None if self.vdm is None else self.vdm.with_suffix(STOP_SUFFIX)
+
+    def request_stop(self) -> None:
+        """Asks the run of this folder, in whatever process, to stop after its iteration (checkpoint saved)."""
+        self.stop_path.touch()
+
+    def stop_requested(self) -> bool:
+        return self.stop_path is not None and self.stop_path.exists()
+
+    def clear_stop(self) -> None:
+        """Takes back a stop request (the run that honoured it, or ended, does)."""
+        if self.stop_path is not None:
+            self.stop_path.unlink(missing_ok=True)
 
     def snapshot_files(self) -> list[Path]:
         """The snapshot EXRs written so far, oldest first."""
         folder = self.snapshots
         return sorted(folder.glob("iter_*.exr")) if folder is not None and folder.is_dir() else []
 
+    def latest_snapshot(self) -> dict:
+        """The newest snapshot as a status names it: its EXR and the PNG of its views (absolute
+        paths, None where there is none)."""
+        found = self.snapshot_files()
+        views = found[-1].with_suffix(".png") if found else None
+        return {"snapshot": str(found[-1].absolute()) if found else None,
+                "snapshot_views": str(views.absolute()) if views is not None and views.is_file() else None}
+
+    def kept_checkpoint(self) -> str | None:
+        """The checkpoint as a status names it: its absolute path while there is one."""
+        return str(self.checkpoint.absolute()) if self.checkpoint is not None and self.checkpoint.is_file() else None
+
     def finished(self) -> bool:
         """Whether the brush, its TOML and its preview are all written (a finished recorded run)."""
         return self.vdm is not None and all(path.is_file() for path in (self.vdm, self.config, self.preview))
 
-    def write_status(self, state: str, iteration: int, total: int, message: str = "") -> Status:
-        """Writes OUT.status.json atomically (a status, not an output: rewritten as the run goes)."""
+    def write_status(self, state: str, iteration: int, total: int, message: str = "", **fields) -> Status:
+        """Writes OUT.status.json atomically (a status, not an output: rewritten as the run goes);
+        ``fields``: Status's others (loss, snapshot, ...)."""
         if state not in STATES:
             raise ValueError(f"state {state!r}: expected one of {', '.join(STATES)}")
-        status = Status(state, iteration, total, os.getpid(), socket.gethostname(), message)
+        status = Status(state, iteration, total, os.getpid(), socket.gethostname(), message, **fields)
+        self.put_status(status)
+        return status
+
+    def put_status(self, status: Status | None) -> None:
+        """Writes ``status`` as it is, atomically; None removes the status file."""
+        if status is None:
+            self.status_path.unlink(missing_ok=True)
+            return
         with atomic_path(self.status_path) as tmp:
             tmp.write_text(json.dumps(status._asdict()))
-        return status
 
     def status(self) -> Status | None:
         """The run's last written status, or None before it has one."""
@@ -202,14 +245,14 @@ def save_checkpoint(path: Path, run: Schedule, config: RunConfig, threads: int) 
 
 def load_checkpoint(path: Path, run: Schedule, config: RunConfig) -> None:
     if not path.is_file():
-        raise InputError(f"resume: no checkpoint at {path}", "resume")
+        raise InputError(Words(bare("resume"), f": no checkpoint at {path}"))
     with np.load(path) as saved:
         state = {key: saved[key] for key in saved.files if key != "threads"}  # read by run_threads
     saved = RunConfig.from_dict(tomllib.loads(str(state.pop("config"))), str(path))
     if saved.to_dict() != config.to_dict():
         diffs = [f"{name} {old!r} -> {new!r}" for name, old, new in config.differences(saved)]
-        raise InputError(f"resume: checkpoint {path} was made with a different config: {'; '.join(diffs)}",
-                         "resume")
+        raise InputError(Words(bare("resume"), f": checkpoint {path} was made with a different config: "
+                               f"{'; '.join(diffs)}"))
     run.load_state_dict(state)
 
 
@@ -225,7 +268,7 @@ def write_snapshot(folder: Path, run: Schedule) -> None:
 def stop_requests():
     """Turns the first Ctrl-C or SIGTERM into a request checked between iterations; a second
     Ctrl-C interrupts at once. Signals reach only the main thread: elsewhere (a web server's
-    worker) it requests nothing, and runs stop through their callback."""
+    worker) it requests nothing, and runs stop through their callback or their stop file."""
     requested = []
     if threading.current_thread() is not threading.main_thread():
         yield requested
@@ -246,8 +289,8 @@ def stop_requests():
 
 def run_job(config: RunConfig, loss_term, outputs: RunFolder, callback: Callback | None = None) -> Brush:
     """Runs the optimisation with snapshots, checkpoints and ``callback``, writes the outputs and
-    returns the brush. A stop (signal, or ``callback`` returning False) saves the checkpoint and
-    raises ``Interrupted`` carrying the brush so far. Torch's thread count the run is under
+    returns the brush. A stop (signal, stop file, or ``callback`` returning False) saves the
+    checkpoint and raises ``Interrupted`` carrying the brush so far. Torch's thread count the run is under
     (``torch_threads``) is recorded in its checkpoints and ``brush.info['threads']``."""
     import torch
 
@@ -263,6 +306,7 @@ def run_job(config: RunConfig, loss_term, outputs: RunFolder, callback: Callback
     def stop():
         if outputs.checkpoint is not None:
             save_checkpoint(outputs.checkpoint, run, config, threads)
+        outputs.clear_stop()  # honoured
         return Interrupted(run.iteration, outputs.checkpoint, brush_so_far())
 
     with stop_requests() as requested:
@@ -275,7 +319,7 @@ def run_job(config: RunConfig, loss_term, outputs: RunFolder, callback: Callback
             wanted = True
             if callback is not None:
                 wanted = callback(run.iteration, loss, brush_so_far())
-            if (requested or wanted is False) and run.iteration < config.optim.iterations:
+            if (requested or wanted is False or outputs.stop_requested()) and run.iteration < config.optim.iterations:
                 raise stop()
 
         try:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from ..config import run_options
 from ..errors import InputError
-from .folder import slug
+from ..naming import slug
 
 PATH_KEYWORDS = ("init", "mask")  # overrides naming files (read from the prompt file's folder)
 SHARED_KEYWORDS = ("model", "device", "precision")  # one loaded model per batch: not per line
@@ -71,7 +71,7 @@ def parse_overrides(text: str, where: str, folder: Path) -> dict:
         try:
             overrides[keyword] = absolute(keyword, options[keyword].parse(value), folder)
         except InputError as err:
-            raise InputError(f"{where}: {err}") from None
+            raise err.at(where) from None
     return overrides
 
 

@@ -1,53 +1,79 @@
 """A recorded run: a ``generate`` or ``fit`` of a resolved config into a run folder, with its
-status file kept as it goes, and a preview when it is done. Every door that runs brushes it
-does not wait for (a batch, here or on Ray; the studio's queue) runs them through this one
-function, so a run's folder reads the same whoever made it:
+status file kept as it goes. Every door runs brushes into a folder through this one function
+(``vm.generate`` and ``vm.fit`` with ``out``, so the CLI; a batch, here or on Ray; the studio's
+queue), so a run's folder reads the same whoever made it and any client can follow it:
 
     folder = RunFolder(Path("out/horn.exr"), snapshot_every=500)
     brush = recorded_run("generate", config, folder, guide)
 
-OUT.status.json goes ``running`` (iteration, total, pid at each iteration) -> ``done`` (EXR,
-TOML, preview OUT.png written), or ``interrupted`` (its checkpoint saved) or ``failed`` with the
-error's line; the exception is raised on.
+OUT.status.json goes ``running`` (iteration, total, loss, the latest snapshot and the checkpoint,
+pid; at each iteration) -> ``done`` (EXR and TOML written, and a preview OUT.png when asked),
+or ``interrupted`` (its checkpoint saved; a stop file OUT.stop asks for it), or ``failed`` with
+the reason (the InputError's fields); the exception is raised on. A bad input found before the
+first iteration (the checks, the model, the device) is a refusal: the status is left as it was
+before the run, as everything else is.
 """
 from ..brush import Brush
 from ..config import RunConfig
-from ..errors import Interrupted
+from ..errors import InputError, Interrupted
 from .folder import DONE, FAILED, INTERRUPTED, RUNNING, Callback, RunFolder
 
 
 def recorded_run(command: str, config: RunConfig, folder: RunFolder, guide=None,
-                 callback: Callback | None = None, threads: int | None = None) -> Brush:
-    """Runs ``command`` (generate or fit) of ``config`` into ``folder`` (which must name an EXR),
-    from its checkpoint when ``folder.resume``; ``guide`` a loaded ``vm.Guide`` for generate
-    (None: loaded for this run). ``callback`` as for ``vm.generate``; ``threads``: torch's thread
-    count (None: a resumed checkpoint's, else torch's now; either is recorded in the brush's
-    TOML). Returns the brush; for a fit, the status's message says how far it lies from the target."""
+                 callback: Callback | None = None, threads: int | None = None, target=None,
+                 preview: bool = True) -> Brush:
+    """Runs ``command`` (generate or fit) of ``config`` into ``folder``, from its checkpoint when
+    ``folder.resume``; ``guide`` a loaded ``vm.Guide`` for generate (None: loaded for this run).
+    ``callback`` as for ``vm.generate``; ``threads``: torch's thread count (None: a resumed
+    checkpoint's, else torch's now; either is recorded in the brush's TOML); ``target``: fit's
+    target given in memory (a vdm_mitsuba.fitting.targets.Target), else read from the config;
+    ``preview``: write OUT.png when done. A folder without an EXR keeps no status. Returns the
+    brush; for a fit, the status's message says how far it lies from the target."""
     from ..api import fit_from_config, generate_from_config
     from .checks import check_run
 
-    target = check_run(command, config)  # fit's, read once
+    read = check_run(command, config)  # fit's target, read once
     total = config.optim.iterations
-    folder.write_status(RUNNING, 0, total)
+    recording = folder.vdm is not None
+    before = folder.status() if recording else None
+    latest = {"iteration": 0}  # what the status says of the run so far
 
     def progress(iteration, loss, brush):
-        folder.write_status(RUNNING, iteration, total)
+        latest.update(iteration=iteration, loss=float(loss), **folder.latest_snapshot())
+        latest["checkpoint"] = folder.kept_checkpoint()
+        folder.write_status(RUNNING, **latest, total=total)
         return callback(iteration, loss, brush) if callback is not None else None
 
+    if recording:
+        folder.write_status(RUNNING, 0, total, **folder.latest_snapshot())
     try:
         if command == "generate":
-            brush, message = generate_from_config(config, folder, guide, progress, threads), ""
+            brush, message = generate_from_config(config, folder, guide, progress if recording else callback,
+                                                  threads), ""
         else:
-            brush = fit_from_config(config, folder, progress, target, threads)
+            brush = fit_from_config(config, folder, progress if recording else callback,
+                                    read if target is None else target, threads)
             distance = brush.info["distance"]
             message = f"distance to the target: mean {distance['mean']:.4g}, max {distance['max']:.4g} radii"
-        brush.preview(folder.preview)
+        if preview and recording:
+            brush.preview(folder.preview)
     except Interrupted as stop:
-        folder.write_status(INTERRUPTED, stop.iteration, total, str(stop))
+        if recording:
+            folder.write_status(INTERRUPTED, **dict(latest, iteration=stop.iteration,
+                                                    checkpoint=folder.kept_checkpoint()), total=total,
+                                message=str(stop))
         raise
     except Exception as err:
-        status = folder.status()
-        folder.write_status(FAILED, status.iteration if status else 0, total, f"{type(err).__name__}: {err}")
+        if not recording:
+            raise
+        if isinstance(err, InputError) and latest["iteration"] == 0:  # refused before it began: as it was
+            folder.put_status(before)
+            raise
+        reason = err.fields() if isinstance(err, InputError) else {"message": f"{type(err).__name__}: {err}"}
+        folder.write_status(FAILED, **latest, total=total, message=reason["message"], reason=reason)
         raise
-    folder.write_status(DONE, brush.info["iteration"], total, message)
+    if recording:
+        folder.clear_stop()  # a stop asked for as it ended is not the next run's
+        folder.write_status(DONE, brush.info["iteration"], total, message, loss=latest.get("loss"),
+                            **folder.latest_snapshot())
     return brush

@@ -26,7 +26,8 @@ from .. import api
 from ..config import RunConfig
 from ..errors import InputError, Interrupted
 from ..files import atomic_path
-from ..runs.folder import DONE, ENDED, FAILED, INTERRUPTED, QUEUED, RUNNING, RunFolder, slug
+from ..naming import slug
+from ..runs.folder import DONE, ENDED, FAILED, INTERRUPTED, QUEUED, RUNNING, RunFolder
 from ..runs.recorded import recorded_run
 
 REQUEST = ("id", "command", "snapshot_every", "half", "title", "route")  # what run.json holds
@@ -47,6 +48,7 @@ class Run:
     iteration: int = 0
     total: int = 0
     message: str = ""
+    reason: dict | None = None  # a failure's error as data (its status's reason), for the page to word
     rate: float = 0.0
     resume: bool = field(default=False, repr=False)
     folder: Path = field(default=None, repr=False)
@@ -88,15 +90,15 @@ class Run:
         """run.json, the request, and the status file, its state."""
         with atomic_path(self.folder / "run.json") as tmp:
             tmp.write_text(json.dumps({key: getattr(self, key) for key in REQUEST}, indent=1))
-        self.outputs.write_status(self.state, self.iteration, self.total, self.message)
+        self.outputs.write_status(self.state, self.iteration, self.total, self.message, reason=self.reason)
 
     @classmethod
     def load(cls, folder: Path) -> "Run":
         run = cls(**json.loads((folder / "run.json").read_text()), folder=folder)
         status = run.outputs.status()
         if status is not None:
-            run.state, run.iteration, run.total, run.message = status.state, status.iteration, status.total, \
-                status.message
+            run.state, run.iteration, run.total, run.message, run.reason = status.state, status.iteration, \
+                status.total, status.message, status.reason
         return run
 
 
@@ -190,8 +192,8 @@ class RunQueue:
         self._pending.put(None)
         self._worker.join(timeout)
 
-    def _set(self, run: Run, state: str, message: str = "") -> None:
-        run.state, run.message = state, message
+    def _set(self, run: Run, state: str, message: str = "", reason: dict | None = None) -> None:
+        run.state, run.message, run.reason = state, message, reason
         run.save()
         self._lock.notify_all()
 
@@ -229,7 +231,7 @@ class RunQueue:
                 self._set(run, INTERRUPTED, str(stop))
         except InputError as err:  # the line the artist can act on, without the exception's name
             with self._lock:
-                self._set(run, FAILED, str(err))
+                self._set(run, FAILED, str(err), err.fields())
         except Exception as err:  # a run's crash must not end the worker; the page shows it
             traceback.print_exc()
             with self._lock:

@@ -16,20 +16,28 @@ import numpy as np
 from .. import api
 from ..brush import Brush
 from ..clip import DEFAULT_CLIP
-from ..config import resolve_config
+from ..config import FOLDER_OPTIONS, resolve_config, run_options
 from ..errors import InputError
-from ..export import RESOLUTIONS
 from ..files import atomic_path, write_exr, write_png
 from ..initial import initial_shape, region_mask
+from ..naming import RESOLUTIONS, slug, tool_resolution
 from ..runs.checks import check_run
-from ..runs.folder import DONE, INTERRUPTED, QUEUED, RUNNING, slug
+from ..runs.folder import DONE, INTERRUPTED, QUEUED, RUNNING
 from ..shape import CANVAS, ShapeRequest, painted_region, strokes_height
+from ..wording import Words, by_label
 from .runs import Run, RunQueue
 from .views import write_view
 
 RECENT = 20  # runs listed in the queue table
 PAPER_SELF_INTERSECTION = 0.0077  # Text2VDM's Table 1 (its 40 brushes; docs/evaluation.md)
 PAPER_CLIP_SCORE = 0.2556
+
+
+# The page's names of the keywords an error can name: each field's label.
+LABELS = {"prompt": "Prompt",
+          **{option.keyword: option.label for command in ("generate", "fit") for option in run_options(command)},
+          **{keyword: option.label for keyword, option in FOLDER_OPTIONS.items()}}
+page_names = by_label(LABELS)
 
 
 @dataclass(frozen=True)
@@ -292,11 +300,6 @@ def run_name(run: Run) -> str:
     return slug(Path(run.title).stem if run.command == "fit" else run.title)
 
 
-def tool_resolution(resolution: int) -> int:
-    """The size sculpting tools take (powers of two from 128 to 2048) nearest at or above ``resolution``."""
-    return min(RESOLUTIONS[-1], max(RESOLUTIONS[0], 1 << (resolution - 1).bit_length()))
-
-
 def baked(run: Run) -> bool:
     """Whether ``run`` is a fit finished without iterating (baked from the target's UVs or a map)."""
     return run.state == DONE and run.command == "fit" and run.iteration == 0
@@ -328,5 +331,7 @@ def evaluation_table(figures: dict) -> str:
 
 
 def said(run: Run) -> str:
-    """``run``'s message in the page's words: its own files by name, not by the server's path."""
-    return run.message.replace(f"{run.folder}/", "")
+    """``run``'s message in the page's words: a failure's keywords by their fields' labels, its
+    own files by name, not by the server's path."""
+    message = Words.from_fields(run.reason["words"]).worded(page_names) if run.reason else run.message
+    return message.replace(f"{run.folder}/", "")

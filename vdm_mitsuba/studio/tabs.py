@@ -1,16 +1,14 @@
 """The page's parts (Gradio): the Generate, Fit and Library tabs and the runs panel under them,
 each built over a StudioService and returning its components by name."""
 import functools
-import re
 import uuid
 from pathlib import Path
 
 import gradio as gr
 import numpy as np
 
-from ..api import SNAPSHOT_EVERY
 from ..brush import Brush
-from ..config import run_options
+from ..config import FOLDER_OPTIONS, SNAPSHOT_EVERY, run_options
 from ..errors import InputError
 from ..guidance.prompts import check_guidance_prompt, weighted_fragments
 from ..initial import load_initial_vdm, region_mask
@@ -19,22 +17,18 @@ from ..runs.checks import check_target
 from ..runs.folder import QUEUED, RUNNING
 from ..shape import CANVAS, MAX_STRENGTH, ShapeRequest
 from .canvas import shape_canvas
-from .service import StudioService, evaluation_table
+from .service import LABELS, StudioService, evaluation_table, page_names
 from .views import BACKGROUND, write_view
 
 PREVIEW_RESOLUTION = 128  # VDM pixels per side of the 3D view that follows the strokes
 SHAPE_FIELDS = ("init", "init_axes", "mask", "mask_ratio")  # grid options the shape and mask panels set
-# The output options beside the run options (vdm_mitsuba.runs.folder.RunFolder checks them): label, limits.
-OUTPUT_FIELDS = {"snapshot_every": ("Snapshot every (iterations)", (0, None)), "half": ("Half-float EXR", (None, None))}
-LABELS = {**{option.keyword: option.label for command in ("generate", "fit") for option in run_options(command)},
-          **{keyword: label for keyword, (label, _) in OUTPUT_FIELDS.items()}}
 
 
 def field_limits(command: str) -> dict:
     """(label, lowest, highest) of each field of ``command``'s form, by API keyword: the run
     options' own (vdm_mitsuba.config) and the output options'; None for no limit."""
     return {**{option.keyword: (option.label, *option.limits) for option in run_options(command)},
-            **{keyword: (label, *limits) for keyword, (label, limits) in OUTPUT_FIELDS.items()}}
+            **{keyword: (option.label, *option.limits) for keyword, option in FOLDER_OPTIONS.items()}}
 
 
 SETTINGS = "Settings (the command line's defaults; each flag in small type)"
@@ -55,7 +49,7 @@ def prompt_weights(prompt: str, guidance: str) -> str:
     try:
         check_guidance_prompt(prompt, guidance, "prompt")
     except InputError as err:
-        return f"**Syntax:** {err}"
+        return f"**Syntax:** {err.worded(page_names)}"
     fragments = weighted_fragments(prompt) if guidance == "se-sds" else [(prompt, 1.0)]
     return "Weights: " + " · ".join(f"**{text}** ×{weight:.3g}" if weight != 1 else f"{text} ×1"
                                     for text, weight in fragments)
@@ -66,15 +60,21 @@ def upload_path(value) -> str | None:
     return str(value) if value else None
 
 
-def page_words(err: InputError, labels: bool = True) -> str:
-    """``err`` as the page says it: an uploaded file by its own name, not the server's copy of it
-    (Gradio keeps uploads as UPLOADS/<hash>/NAME), and with ``labels`` a setting by its field's
-    label rather than its API keyword (``Iterations = 0: ...``, not ``iterations = 0: ...``)."""
-    message = re.sub(re.escape(gr.utils.get_upload_folder()) + r"/[0-9a-f]+/", "", str(err))
-    keyword = getattr(err, "keyword", None)
-    if labels and keyword in LABELS and message.startswith(f"{keyword} = "):
-        message = LABELS[keyword] + message[len(keyword):]
+def page_words(err: InputError, labels: bool = True, uploads=()) -> str:
+    """``err`` as the page says it: with ``labels`` each setting it names by its field's label
+    rather than its API keyword (``Iterations = 0: ...``, ``use Device = 'cpu'``: ``page_names``),
+    and each of ``uploads`` (the paths of the files the request carried) by its own name, not the
+    server's copy of it (Gradio keeps uploads as UPLOADS/<hash>/NAME)."""
+    message = err.worded(page_names) if labels else str(err)
+    for path in uploads:
+        message = message.replace(str(path), Path(path).name)
     return message
+
+
+def uploads_in(values) -> list[str]:
+    """The values that are paths of files uploaded to this page (under Gradio's upload folder)."""
+    folder = Path(gr.utils.get_upload_folder())
+    return [str(value) for value in values if isinstance(value, (str, Path)) and folder in Path(value).parents]
 
 
 def errors_to_page(function, labels: bool = True):
@@ -85,7 +85,7 @@ def errors_to_page(function, labels: bool = True):
         try:
             return function(*args, **kwargs)
         except InputError as err:
-            raise gr.Error(page_words(err, labels)) from None
+            raise gr.Error(page_words(err, labels, uploads_in([*args, *kwargs.values()]))) from None
     return wrapped
 
 
@@ -118,7 +118,7 @@ def check_upload(check):
             try:
                 check(str(value))
             except InputError as err:
-                gr.Warning(page_words(err))
+                gr.Warning(page_words(err, uploads=uploads_in([value])))
     return on_upload
 
 
@@ -145,15 +145,14 @@ def settings_form(service: StudioService, command: str) -> dict:
                                                    minimum=low, maximum=high, **common)
             else:
                 fields[option.keyword] = gr.Textbox(default, **common)
-        label, (low, _) = OUTPUT_FIELDS["snapshot_every"]
-        fields["snapshot_every"] = gr.Number(SNAPSHOT_EVERY[command], precision=0, minimum=low, label=label,
-                                             info="iterations between snapshots and checkpoints (0: none) · "
-                                                  "--snapshot-every", elem_id=f"{command}-snapshot_every",
-                                             min_width=220)
+        snapshots = FOLDER_OPTIONS["snapshot_every"]
+        fields["snapshot_every"] = gr.Number(SNAPSHOT_EVERY[command], precision=0, minimum=snapshots.limits[0],
+                                             label=snapshots.label, info=f"{snapshots.help} · --snapshot-every",
+                                             elem_id=f"{command}-snapshot_every", min_width=220)
     with gr.Row():
         for keyword, common in switches:
             fields[keyword] = gr.Checkbox(False, **common)
-        fields["half"] = gr.Checkbox(False, label=LABELS["half"], info="write a half-float EXR · --half",
+        fields["half"] = gr.Checkbox(False, label=LABELS["half"], info=f"{FOLDER_OPTIONS['half'].help} · --half",
                                      elem_id=f"{command}-half", min_width=220)
     return fields
 
@@ -211,7 +210,7 @@ def generate_tab(service: StudioService) -> dict:
                                           elem_id="mask-upload")
                     mask_ratio = mask_ratio_slider("")
     with gr.Row():
-        prompt = gr.Textbox(label="Prompt (Compel weighting: word+, word++, word-, (words)1.3)", scale=3,
+        prompt = gr.Textbox(label=f"{LABELS['prompt']} (Compel weighting: word+, word++, word-, (words)1.3)", scale=3,
                             elem_id="prompt", placeholder="A horn++ of a deer")
         weights = gr.Markdown(prompt_weights("", "se-sds"), elem_id="weights")
     with gr.Accordion(SETTINGS, open=False, elem_id="generate-settings"):
@@ -227,7 +226,7 @@ def generate_tab(service: StudioService) -> dict:
             request = ShapeRequest.from_canvas(strokes, direction, amount, preset, upload_path(upload), axes)
             vdm = service.initial_shape(request, PREVIEW_RESOLUTION)
         except InputError as err:
-            gr.Warning(page_words(err))
+            gr.Warning(page_words(err, uploads=uploads_in([upload_path(upload)])))
             return gr.skip(), gr.skip(), previous
         path = service.out / "previews" / f"{uuid.uuid4().hex}.glb"
         write_view(path, *Brush(vdm).mesh())
@@ -255,7 +254,7 @@ def generate_tab(service: StudioService) -> dict:
             request = ShapeRequest.from_canvas(strokes, direction, amount, preset, upload_path(upload), axes)
             return gr.HTML(background=height_picture(service.initial_shape(request, CANVAS)[..., 2]))
         except InputError as err:
-            gr.Warning(page_words(err))
+            gr.Warning(page_words(err, uploads=uploads_in([upload_path(upload)])))
             return gr.skip()
 
     for control in (preset, upload, axes):

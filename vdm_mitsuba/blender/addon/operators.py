@@ -1,22 +1,25 @@
 """The add-on's operators: each checks its input, makes a run folder and starts a background run
 of the CLI (runs.py); ``wait=True`` polls that same run to its end before returning, for scripts
-and tests. Every failure is one line in Blender's report and leaves no brush and no run folder."""
+and tests. Every failure is one line in Blender's report and leaves no brush and no run folder.
+The runs of earlier sessions are found again in the runs folder (``known_runs``): Cancel,
+Resume and Clear act on them as on this session's."""
 import json
-import re
 import shutil
 import time
+import tomllib
 from datetime import datetime
 from pathlib import Path
 
 import bpy
-from bpy.props import BoolProperty, CollectionProperty, EnumProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, CollectionProperty, EnumProperty, StringProperty
 
 from . import scene, settings
-from .runs import Run
+from .naming import brush_name, prompt_of, slug, tool_resolution
+from .runs import DONE, INTERRUPTED, RUNNING, Run, load_runs
 from .scene import UserError
 
-RUNS = []  # every run of this session, newest last
-EXPORT_SIZES = (128, 256, 512, 1024, 2048)  # what export writes (Blender's VDM Brush Baker's sizes)
+RUNS = []  # every run of the runs folder, this session's and earlier ones, oldest first
+LOADED = []  # the runs folder RUNS were read from
 
 
 def preferences():
@@ -31,9 +34,21 @@ def runs_folder() -> Path:
     return folder
 
 
+def known_runs() -> list:
+    """RUNS, read from the runs folder the first time it is asked for (a Blender started again
+    finds the runs its last session left: running, stopped, done)."""
+    folder = runs_folder()
+    if LOADED != [folder]:
+        RUNS[:] = load_runs(folder)
+        LOADED[:] = [folder]
+        if any(run.state == RUNNING for run in RUNS) and not bpy.app.timers.is_registered(poll_runs):
+            bpy.app.timers.register(poll_runs, first_interval=0.5)
+    return RUNS
+
+
 def new_folder(name: str) -> Path:
     """RUNS/NAME-YYYYmmdd-HHMMSS[-k]: a folder of its own for each run."""
-    stem = f"{file_stem(name)[:40]}-{datetime.now():%Y%m%d-%H%M%S}"
+    stem = f"{slug(name)[:40]}-{datetime.now():%Y%m%d-%H%M%S}"
     for k in range(1000):
         folder = runs_folder() / (stem if k == 0 else f"{stem}-{k}")
         try:
@@ -44,40 +59,44 @@ def new_folder(name: str) -> Path:
     raise UserError(f"{runs_folder()}: could not make a run folder")
 
 
-def file_stem(name: str) -> str:
-    return re.sub(r'[\\/:*?"<>|\s]+', "_", name).strip("_") or "brush"
+def labels(fields) -> dict:
+    """The names of the fields of ``fields`` (an operator, or a property group) by keyword: they
+    are named as the CLI's keywords."""
+    properties = getattr(fields, "properties", fields).bl_rna.properties  # an operator keeps its fields apart
+    return {p.identifier: p.name for p in properties if p.identifier != "rna_type"}
 
 
-def export_size(resolution: int) -> int:
-    return next((size for size in EXPORT_SIZES if size >= resolution), EXPORT_SIZES[-1])
+def finish(run: Run) -> None:
+    """What ``run`` makes when its last command has succeeded, by the kind its record names."""
+    FINISHES[run.finish["kind"]](run, run.finish)
 
 
 def poll_runs():
     """Moves every running run on; a timer while any runs (Blender calls it; tests call it themselves)."""
-    running = [run for run in RUNS if run.poll()]
+    running = [run for run in known_runs() if run.poll(finish)]
     for window in bpy.context.window_manager.windows:
         for area in window.screen.areas:
             if area.type in ("VIEW_3D", "STATUSBAR"):
                 area.tag_redraw()
     workspace = bpy.context.workspace
     if workspace is not None:
-        workspace.status_text_set(running[-1].status() if running else None)
+        workspace.status_text_set(running[-1].line() if running else None)
     return 0.5 if running else None
 
 
 def start(operator, run: Run, resume: bool = False):
     """Starts ``run`` (or resumes it) in the background, or with ``operator.wait`` to its end; the
     operator's result."""
-    executable = preferences().executable
+    executable, runs = preferences().executable, known_runs()  # read before this run records itself
     try:
         run.resume(bpy.path.abspath(executable)) if resume else run.start(bpy.path.abspath(executable))
     except OSError as err:
         operator.report({"ERROR"}, f"vdm-mitsuba executable {executable!r} could not start ({err.strerror}): set its "
                         "path in Preferences > Add-ons > vdm-mitsuba (your checkout's .venv/bin/vdm-mitsuba)")
         return {"CANCELLED"}
-    if run in RUNS:  # resumed: it becomes the newest
-        RUNS.remove(run)
-    RUNS.append(run)
+    if run in runs:  # resumed: it becomes the newest
+        runs.remove(run)
+    runs.append(run)
     if not operator.wait:
         if not bpy.app.timers.is_registered(poll_runs):
             bpy.app.timers.register(poll_runs, first_interval=0.5)
@@ -87,9 +106,9 @@ def start(operator, run: Run, resume: bool = False):
 
 
 def finish_waiting(operator, run: Run):
-    while run.poll():
+    while run.poll(finish):
         time.sleep(0.2)
-    if run.state != "done":
+    if run.state != DONE:
         operator.report({"ERROR"}, run.message)
         return {"CANCELLED"}
     operator.report({"INFO"}, f"{run.name}: done")
@@ -117,18 +136,23 @@ class RunOperator:
             return {"CANCELLED"}
         return start(self, run)
 
+    def brush_run(self, name: str, folder: Path, steps: list, exr: str, description: str, sculpt) -> Run:
+        """A run whose last command exports ``exr`` (RUN/NAME_blender.exr) for a brush ``name``."""
+        return Run(name, folder, steps, self.bl_label, labels(self),
+                   {"kind": "brush", "name": name, "exr": exr, "description": description,
+                    "sculpt": sculpt.name if sculpt is not None else None, "in_axes": "blender"})
 
-def brush_finish(name: str, exr: str, description: str, sculpt_name: str | None, in_axes="blender"):
-    """The run's last step: the brush from what export wrote (RUN/NAME_blender.exr)."""
-    def finish(run: Run):
-        source = run.folder / exr
-        scene.add_brush(bpy.context, name, source.with_name(source.stem + "_blender.exr"), description, source,
-                        in_axes, bpy.data.objects.get(sculpt_name) if sculpt_name else None)
-    return finish
+
+def finish_brush(run: Run, made: dict) -> None:
+    """The brush from what export wrote (RUN/NAME_blender.exr)."""
+    source = run.folder / made["exr"]
+    scene.add_brush(bpy.context, made["name"], source.with_name(source.stem + "_blender.exr"), made["description"],
+                    source, made["in_axes"], bpy.data.objects.get(made["sculpt"]) if made["sculpt"] else None)
 
 
 def export_step(exr: str, resolution: int) -> list:
-    return ["export", exr, "--out", exr.replace(".exr", "_blender.exr"), "--resolution", str(export_size(resolution))]
+    return ["export", exr, "--out", exr.replace(".exr", "_blender.exr"), "--resolution",
+            str(tool_resolution(resolution))]
 
 
 class VDM_MITSUBA_OT_brush_from_sculpt(RunOperator, bpy.types.Operator):
@@ -138,17 +162,18 @@ class VDM_MITSUBA_OT_brush_from_sculpt(RunOperator, bpy.types.Operator):
     bl_label = "Brush from Sculpt"
     bl_options = {"REGISTER"}
 
-    resolution: IntProperty(name="Resolution", description="VDM pixels per side", default=512, min=16, max=2048)
+    resolution: settings.sculpt_resolution()
 
     def make_run(self, context):
         obj = scene.sculpt_object(context, "Brush from sculpt")
         folder = new_folder(obj.name)
         scene.export_sculpt(context, obj, folder / "sculpt.ply")
-        exr = file_stem(obj.name) + ".exr"
+        exr = slug(obj.name) + ".exr"
         steps = [["fit", str(folder / "sculpt.ply"), "--out", exr, "--resolution", str(self.resolution)],
                  export_step(exr, self.resolution)]
         description = f"VDM brush of the sculpt {obj.name!r}, made by vdm-mitsuba fit in {folder}."
-        return Run(obj.name, folder, steps, brush_finish(obj.name, exr, description, obj.name))
+        # named as a library of its EXR names it (no prompt: the file's stem)
+        return self.brush_run(brush_name(exr, None), folder, steps, exr, description, obj)
 
 
 class VDM_MITSUBA_OT_brush_from_text(RunOperator, bpy.types.Operator):
@@ -180,8 +205,7 @@ class VDM_MITSUBA_OT_brush_from_text(RunOperator, bpy.types.Operator):
             generate += ["--mask", str(folder / "mask.png"), "--mask-ratio", self.mask_ratio]
         steps += [generate + settings.generate_flags(self), export_step("brush.exr", self.resolution)]
         description = f"Text2VDM brush for {self.prompt!r}, made by vdm-mitsuba generate in {folder}."
-        return Run(name, folder, steps, brush_finish(name, "brush.exr", description,
-                                                     obj.name if obj is not None else None))
+        return self.brush_run(name, folder, steps, "brush.exr", description, obj)
 
 
 class VDM_MITSUBA_OT_import_vdm(RunOperator, bpy.types.Operator):
@@ -210,33 +234,30 @@ class VDM_MITSUBA_OT_import_vdm(RunOperator, bpy.types.Operator):
             if path.suffix.lower() != ".exr" or not path.is_file():
                 raise UserError(f"Import VDM: {path}: expected an existing brush EXR")
         folder = new_folder(paths[0].stem)
-        names = [brush_name(path) for path in paths]
+        names = [brush_name(path, config_prompt(path)) for path in paths]
         steps = [["export", str(path), "--in-axes", self.in_axes, "--out", f"{k}_blender.exr"]
                  for k, path in enumerate(paths)]
-        axes = self.in_axes
-
-        def finish(run):
-            for k, (path, name) in enumerate(zip(paths, names, strict=True)):
-                scene.add_brush(bpy.context, name, run.folder / f"{k}_blender.exr",
-                                f"VDM brush imported by vdm-mitsuba from {path} (channels {axes}).", path, axes,
-                                bpy.context.active_object if _is_mesh(bpy.context.active_object) else None)
-        return Run(names[0] if len(names) == 1 else f"{len(names)} brushes", folder, steps, finish)
+        return Run(names[0] if len(names) == 1 else f"{len(names)} brushes", folder, steps, self.bl_label,
+                   labels(self), {"kind": "import", "sources": [str(path) for path in paths], "names": names,
+                                  "in_axes": self.in_axes})
 
 
-def _is_mesh(obj) -> bool:
-    return obj is not None and obj.type == "MESH"
+def finish_import(run: Run, made: dict) -> None:
+    for k, (path, name) in enumerate(zip(made["sources"], made["names"], strict=True)):
+        active = bpy.context.active_object
+        scene.add_brush(bpy.context, name, run.folder / f"{k}_blender.exr",
+                        f"VDM brush imported by vdm-mitsuba from {path} (channels {made['in_axes']}).", path,
+                        made["in_axes"], active if active is not None and active.type == "MESH" else None)
 
 
-def brush_name(path: Path) -> str:
-    """As blender-library names a brush: the prompt of BRUSH.toml beside it, else the file's stem."""
-    import tomllib
-
+def config_prompt(path: Path) -> str | None:
+    """The prompt of the run config beside brush ``path``, as blender-library reads it; None
+    when there is none or it cannot be read (the brush is then named by its file)."""
     config = path.with_suffix(".toml")
     try:
-        prompt = tomllib.loads(config.read_text()).get("guidance", {}).get("prompt") if config.is_file() else None
+        return prompt_of(tomllib.loads(config.read_text())) if config.is_file() else None
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        prompt = None
-    return " ".join(prompt.split()) if isinstance(prompt, str) and prompt.strip() else path.stem
+        return None
 
 
 def library_items(self, context):
@@ -282,42 +303,77 @@ class VDM_MITSUBA_OT_save_library(RunOperator, bpy.types.Operator):
                   *catalog]
                  for (axes, size), sources in sorted(groups.items())]
         folder = new_folder("library")
-        return Run(f"library {out.name}", folder, steps, lambda run: shutil.rmtree(run.folder, ignore_errors=True))
+        return Run(f"library {out.name}", folder, steps, self.bl_label, labels(self), {"kind": "library"})
+
+
+def finish_library(run: Run, made: dict) -> None:
+    shutil.rmtree(run.folder, ignore_errors=True)  # its work is in the library
+
+
+FINISHES = {"brush": finish_brush, "import": finish_import, "library": finish_library}
 
 
 def latest(state: str | None = None):
-    return next((run for run in reversed(RUNS) if state is None or run.state == state), None)
+    return next((run for run in reversed(known_runs()) if state is None or run.state == state), None)
 
 
-class VDM_MITSUBA_OT_cancel(bpy.types.Operator):
+def chosen(folder: str, state: str):
+    """The run in RUNS/``folder`` (the latest in ``state`` when no folder is named)."""
+    if not folder:
+        return latest(state)
+    return next((run for run in known_runs() if run.folder.name == folder and run.state == state), None)
+
+
+class OnARun:
+    """An operator on one run of the runs folder, this session's or an earlier one's, in the
+    ``state`` it acts on: ``folder`` names it (default: the latest in that state)."""
+
+    folder: StringProperty(name="Run", description="the run's folder (default: the latest it can act on)",
+                           default="", options={"SKIP_SAVE"})
+    state, missing = INTERRUPTED, "no stopped run"
+
+    def execute(self, context):
+        run = chosen(self.folder, self.state)
+        if run is None:
+            self.report({"ERROR"}, f"{self.bl_label}: {self.missing}")
+            return {"CANCELLED"}
+        return self.act(run)
+
+
+class VDM_MITSUBA_OT_cancel(OnARun, bpy.types.Operator):
     """Stops the running run; its checkpoint is kept for Resume"""
 
     bl_idname = "vdm_mitsuba.cancel"
     bl_label = "Cancel"
+    state, missing = RUNNING, "nothing is running"
 
-    def execute(self, context):
-        run = latest("running")
-        if run is None:
-            self.report({"WARNING"}, "Cancel: nothing is running")
-            return {"CANCELLED"}
+    def act(self, run):
         run.cancel()
         return {"FINISHED"}
 
 
-class VDM_MITSUBA_OT_resume(bpy.types.Operator):
-    """Continues the last cancelled run from its checkpoint"""
+class VDM_MITSUBA_OT_resume(OnARun, bpy.types.Operator):
+    """Continues a stopped run from its checkpoint"""
 
     bl_idname = "vdm_mitsuba.resume"
     bl_label = "Resume"
 
     wait: BoolProperty(name="Wait", default=False, options={"SKIP_SAVE"})
 
-    def execute(self, context):
-        run = latest("cancelled")
-        if run is None:
-            self.report({"ERROR"}, "Resume: no cancelled run to continue")
-            return {"CANCELLED"}
+    def act(self, run):
         return start(self, run, resume=True)
+
+
+class VDM_MITSUBA_OT_clear(OnARun, bpy.types.Operator):
+    """Removes a stopped run, its folder and checkpoint with it"""
+
+    bl_idname = "vdm_mitsuba.clear"
+    bl_label = "Clear"
+
+    def act(self, run):
+        run.clear()
+        known_runs().remove(run)
+        return {"FINISHED"}
 
 
 def check_prompt(settings_group):
@@ -327,36 +383,40 @@ def check_prompt(settings_group):
         settings_group.weights = ""
         return
     folder = new_folder("weights")
-
-    def finish(run):
-        answer = json.loads(run.last_line())
-        if settings_group.prompt == prompt:
-            settings_group.weights = "  ·  ".join(f"{f['text']} ×{f['weight']:.3g}" for f in answer["fragments"])
-        shutil.rmtree(run.folder, ignore_errors=True)
-
-    run = Run("weights", folder, [["prompt-weights", prompt, "--guidance", settings_group.guidance]], finish)
+    run = Run("weights", folder, [["prompt-weights", prompt, "--guidance", settings_group.guidance]],
+              "Weights", labels(settings_group))
     try:
         run.start(bpy.path.abspath(preferences().executable))
     except OSError as err:
         settings_group.weights = f"vdm-mitsuba could not start: {err.strerror}"
         return
-    WEIGHTS.append((settings_group, run))
+    WEIGHTS.append((settings_group, prompt, run))
     if not bpy.app.timers.is_registered(poll_weights):
         bpy.app.timers.register(poll_weights, first_interval=0.3)
 
 
-WEIGHTS = []  # (settings, run) of the prompt checks under way
+WEIGHTS = []  # (settings, prompt, run) of the prompt checks under way
+
+
+def show_weights(group, prompt: str):
+    """A prompt check's finish: its weights in ``group``'s line, if its prompt is still ``prompt``."""
+    def finish(run):
+        answer = json.loads(run.last_line())
+        if group.prompt == prompt:
+            group.weights = "  ·  ".join(f"{f['text']} ×{f['weight']:.3g}" for f in answer["fragments"])
+    return finish
 
 
 def poll_weights():
-    for pair in list(WEIGHTS):
-        group, run = pair
-        if not run.poll():
-            WEIGHTS.remove(pair)
-            if run.state == "failed":
-                group.weights = "Syntax: " + run.message.split(": error: ", 1)[-1]
+    for check in list(WEIGHTS):
+        group, prompt, run = check
+        if not run.poll(show_weights(group, prompt)):
+            WEIGHTS.remove(check)
+            shutil.rmtree(run.folder, ignore_errors=True)
+            if run.state == "failed" and group.prompt == prompt:
+                group.weights = "Syntax: " + run.reason
     return 0.3 if WEIGHTS else None
 
 
 CLASSES = (VDM_MITSUBA_OT_brush_from_sculpt, VDM_MITSUBA_OT_brush_from_text, VDM_MITSUBA_OT_import_vdm,
-           VDM_MITSUBA_OT_save_library, VDM_MITSUBA_OT_cancel, VDM_MITSUBA_OT_resume)
+           VDM_MITSUBA_OT_save_library, VDM_MITSUBA_OT_cancel, VDM_MITSUBA_OT_resume, VDM_MITSUBA_OT_clear)

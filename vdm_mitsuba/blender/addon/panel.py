@@ -2,6 +2,7 @@
 import bpy
 
 from . import operators, settings
+from .runs import INTERRUPTED, RUNNING
 
 
 def fields(box, options, *keys):
@@ -51,20 +52,26 @@ class VDM_MITSUBA_PT_panel(bpy.types.Panel):
         save = box.operator("vdm_mitsuba.save_library")
         save.filename, save.catalog = options.library_file, options.catalog
 
-        run = operators.latest()
-        if run is None:
-            return
-        box = layout.box()
-        box.label(text=run.status(), icon="TIME" if run.state == "running" else "INFO")
-        if run.state == "running":
-            box.label(text=str(run.folder))
-            box.operator("vdm_mitsuba.cancel", icon="CANCEL")
-        elif run.state == "cancelled":
-            box.operator("vdm_mitsuba.resume", icon="PLAY")
-        snapshot = run.snapshot() if run.state != "failed" else None
-        if snapshot is not None:
-            image = bpy.data.images.load(str(snapshot), check_existing=True)
-            box.template_icon(icon_value=image.preview_ensure().icon_id, scale=8)
+        runs = operators.known_runs()
+        # the runs going on or stopped (this session's or an earlier one's), and the latest whatever it became
+        shown = [run for run in runs if run.state in (RUNNING, INTERRUPTED) or run is runs[-1]]
+        for run in shown:
+            draw_run(layout.box(), run, snapshot=run is shown[-1])
+
+
+def draw_run(box, run, snapshot: bool) -> None:
+    """A run's line, its folder while it runs, Cancel or Resume and Clear, and its latest snapshot."""
+    box.label(text=run.line(), icon="TIME" if run.state == RUNNING else "INFO")
+    if run.state == RUNNING:
+        box.label(text=str(run.folder))
+        box.operator("vdm_mitsuba.cancel", icon="CANCEL").folder = run.folder.name
+    elif run.state == INTERRUPTED:
+        box.operator("vdm_mitsuba.resume", icon="PLAY").folder = run.folder.name
+        box.operator("vdm_mitsuba.clear", icon="TRASH").folder = run.folder.name
+    views = run.snapshot() if snapshot and run.state != "failed" else None
+    if views is not None and views.is_file():
+        image = bpy.data.images.load(str(views), check_existing=True)
+        box.template_icon(icon_value=image.preview_ensure().icon_id, scale=8)
 
 
 CLASSES = (VDM_MITSUBA_PT_panel,)

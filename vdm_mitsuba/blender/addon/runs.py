@@ -1,147 +1,300 @@
 """Background runs of the vdm-mitsuba CLI, polled from Blender's main thread; no bpy here.
 
 A run is a folder of its own and a list of CLI commands run one after the other in a subprocess
-(``fit``, then ``generate --init``, then ``export``, say). Blender never waits on it: a timer (or
-an operator's ``wait=True`` loop, the same path to its end) calls ``poll``, which starts the next
-command when one ends and calls ``finish`` in Blender's main thread when the last has succeeded.
+(``fit``, then ``generate --init``, then ``export``, say). Its record RUN/run.json holds them, the
+step it is at, its state, the labels of the fields that made it and what it makes when it ends,
+so a Blender started again finds it (``load_runs``). Blender never waits on it: a timer (or an
+operator's ``wait=True`` loop, the same path to its end) calls ``poll``, which starts the next
+command when one ends and hands the run to ``finish`` (in Blender's main thread) when the last
+has succeeded.
 
-Progress comes from the CLI's output, sent to RUN/log.txt: the last ``12/400 [00:03<01:40, ...,
-loss=0.0123, ...]`` of the progress bar that generate and fit print each iteration. That is
-robust where the files are not: snapshots and checkpoints appear only every --snapshot-every
-iterations, while the bar is redrawn every iteration by every run, and the same log holds the
-CLI's one-line error for the report when a command fails. Cancel is SIGINT, on which the CLI
-finishes its iteration and saves OUT.checkpoint.npz; Resume runs that command again with
---resume (the CLI checks the checkpoint's config) and the commands after it.
+A command that runs into a run folder (``generate`` and ``fit`` with ``--out OUT.exr``) says
+where it stands in OUT.status.json (vdm_mitsuba.runs.recorded): state, iteration, total, loss,
+the latest snapshot, the checkpoint, and the reason when it failed; a stop file OUT.stop asks
+it to stop after its iteration with its checkpoint saved, from this Blender or another, on any
+system (built.json names both files). A command refused on bad input writes the error's fields
+to RUN/error.json (``--error-json``); the add-on words them with its own fields' labels
+(wording.py). Resume runs the stopped command again, with ``--resume`` when its status names a
+checkpoint, and the commands after it.
 """
+import json
 import os
-import re
 import shutil
-import signal
+import socket
 import subprocess
+import sys
+import time
 from pathlib import Path
 
-BAR = re.compile(r"(\d+)/(\d+) \[[^<\]]*<([^,\]]*)(?:[^\]]*?loss=([^,\]]+))?")
+from .wording import Words, by_label
+
+BUILT_JSON = Path(__file__).with_name("built.json")  # written by vdm-mitsuba blender-extension
+BUILT = json.loads(BUILT_JSON.read_text()) if BUILT_JSON.is_file() else None
+RECORD, ERRORS, LOG = "run.json", "error.json", "log.txt"
+RUNNING, INTERRUPTED, DONE, FAILED = "running", "interrupted", "done", "failed"  # as a status file says them
+# What run.json keeps of a run.
+KEPT = ("name", "title", "labels", "steps", "step", "state", "message", "finish", "created")
+
+
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` of this machine still runs (Windows has no signal 0 to ask with)."""
+    if sys.platform == "win32":
+        import ctypes
+
+        handle = ctypes.windll.kernel32.OpenProcess(0x1000, False, pid)  # PROCESS_QUERY_LIMITED_INFORMATION
+        if not handle:
+            return False
+        code = ctypes.c_ulong()
+        ctypes.windll.kernel32.GetExitCodeProcess(handle, ctypes.byref(code))
+        ctypes.windll.kernel32.CloseHandle(handle)
+        return code.value == 259  # STILL_ACTIVE
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's: it runs
+        pass
+    return True
+
+
+def clock(seconds: float) -> str:
+    """``seconds`` as a progress bar writes a time: MM:SS, or H:MM:SS from an hour."""
+    minutes, second = divmod(int(round(seconds)), 60)
+    hours, minute = divmod(minutes, 60)
+    return f"{hours}:{minute:02d}:{second:02d}" if hours else f"{minute:02d}:{second:02d}"
 
 
 class Run:
-    """Commands ``steps`` (argument lists for the executable) run in order in ``folder``."""
+    """Commands ``steps`` (argument lists for the executable) run in order in ``folder``.
 
-    def __init__(self, name: str, folder, steps: list, finish=None):
-        self.name, self.folder, self.steps, self.finish = name, Path(folder), [list(s) for s in steps], finish
-        self.executable, self.process, self.step = None, None, 0
-        self.state, self.message, self.cancelling = "running", "", False
-        self.iteration = self.total = 0
-        self.loss = self.eta = None
+    title: what made it (an operator's label), heading its messages.  labels: the names of
+    that operator's fields by keyword, to word the CLI's errors with.  finish: what the run
+    makes when it ends, as data (the add-on's operators know each kind); None for a run kept
+    nowhere (a prompt check), which has no record.
+    """
 
-    @property
-    def log(self) -> Path:
-        return self.folder / "log.txt"
+    def __init__(self, name: str, folder, steps: list, title: str = "", labels: dict | None = None,
+                 finish: dict | None = None):
+        self.name, self.folder, self.steps = name, Path(folder), [list(s) for s in steps]
+        self.title, self.labels, self.finish = title, dict(labels or {}), finish
+        self.step, self.state, self.message, self.created = 0, RUNNING, "", time.time()
+        self.reason = ""  # a failed command's error, worded with ``labels`` (``message`` heads it with ``title``)
+        self.executable, self.process, self.cancelling, self.seen = None, None, False, None
 
-    def start(self, executable: str) -> "Run":
-        """Starts the first command; a missing executable or one that cannot start raises OSError."""
-        self.executable = executable
-        self.state, self.message, self.cancelling = "running", "", False
-        self._launch()
-        return self
+    # --- the record ------------------------------------------------------------------------
 
-    def _launch(self):
-        self.offset = self.log.stat().st_size if self.log.is_file() else 0  # this command's output starts here
-        self.iteration = self.total = 0
-        with open(self.log, "ab") as log:
-            try:
-                self.process = subprocess.Popen([self.executable, *self.steps[self.step]], stdout=log,
-                                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=self.folder,
-                                                start_new_session=True)  # Ctrl-C in Blender's terminal is not ours
-            except OSError:
-                if self.checkpoint() is None:  # a resumed run keeps its folder for another try
-                    self._discard()
-                raise
+    def save(self) -> None:
+        """RUN/run.json, written whole (atomically) as the run moves on; a run without a finish keeps none."""
+        if self.finish is None or not self.folder.is_dir():
+            return
+        temporary = self.folder / f".{RECORD}"
+        temporary.write_text(json.dumps({key: getattr(self, key) for key in KEPT}, indent=1))
+        os.replace(temporary, self.folder / RECORD)
 
-    def poll(self) -> bool:
-        """Reads the progress and moves the run on; False once it has ended (done, failed, cancelled)."""
-        if self.state != "running":
-            return False
-        self._read_progress()
-        code = self.process.poll()
-        if code is None:
-            return True
-        if code == 0 and self.step + 1 < len(self.steps):
-            self.step += 1
-            self._launch()
-            return True
-        if code == 0:
-            try:
-                self.finish(self)
-            except Exception as err:  # a brush that could not be made is a failed run, with its reason
-                return self._end("failed", str(err).strip().splitlines()[-1])
-            return self._end("done", "")
-        if self.cancelling and self.checkpoint() is not None:
-            return self._end("cancelled", f"cancelled at iteration {self.iteration}; checkpoint kept: Resume continues")
-        return self._end("failed", self.last_line() or f"{self.steps[self.step][0]} stopped (exit status {code})")
+    @classmethod
+    def load(cls, folder: Path) -> "Run":
+        """The run recorded in ``folder``, as it stands now: one that was running when its
+        Blender closed is still running (its command goes on) or stopped, as its status says."""
+        record = json.loads((folder / RECORD).read_text())
+        run = cls(record["name"], folder, record["steps"], record["title"], record["labels"], record["finish"])
+        run.step, run.state, run.message, run.created = record["step"], record["state"], record["message"], \
+            record["created"]
+        return run
 
-    def _end(self, state: str, message: str) -> bool:
-        self.state, self.message, self.process = state, message, None
-        if state == "failed" and self.checkpoint() is None:
-            self._discard()  # nothing half-written is left behind
-            self.message = message.replace(f"{self.folder}{os.sep}", "")  # its files named as the artist knows them
-        return False
-
-    def _discard(self):
-        shutil.rmtree(self.folder, ignore_errors=True)
-
-    def cancel(self) -> None:
-        """Asks the running command to stop (SIGINT: the CLI saves its checkpoint and exits)."""
-        if self.state == "running" and self.process is not None:
-            self.cancelling = True
-            os.kill(self.process.pid, signal.SIGINT)
-
-    def resume(self, executable: str) -> "Run":
-        """Runs the cancelled command again with --resume, then the commands after it."""
-        if "--resume" not in self.steps[self.step]:
-            self.steps[self.step].append("--resume")
-        return self.start(executable)
+    # --- the files of the current command ----------------------------------------------------
 
     def output(self, step: int | None = None) -> Path | None:
         """The --out file of command ``step`` (default the current one)."""
         args = self.steps[self.step if step is None else step]
         return self.folder / args[args.index("--out") + 1] if "--out" in args else None
 
-    def checkpoint(self) -> Path | None:
+    def status(self, step: int | None = None) -> dict | None:
+        """The status file of command ``step`` (default the current one), if it writes one."""
+        out = self.output(step)
+        try:
+            return json.loads(out.with_suffix(BUILT["run_files"]["status"]).read_text()) if out else None
+        except (OSError, ValueError):
+            return None
+
+    def stop_file(self) -> Path | None:
         out = self.output()
-        path = out.with_suffix(".checkpoint.npz") if out is not None else None
+        return None if out is None else out.with_suffix(BUILT["run_files"]["stop"])
+
+    def checkpoint(self) -> Path | None:
+        """The checkpoint the current command's status names, if it is there."""
+        status = self.status()
+        path = Path(status["checkpoint"]) if status and status.get("checkpoint") else None
         return path if path is not None and path.is_file() else None
 
     def snapshot(self) -> Path | None:
-        """The newest snapshot PNG of the latest command so far that wrote one."""
+        """The newest snapshot of views of the latest command so far that wrote one (its status says)."""
         for step in range(self.step, -1, -1):
-            out = self.output(step)
-            found = sorted(out.parent.glob(f"{out.stem}_snapshots/iter_*.png")) if out is not None else []
-            if found:
-                return found[-1]
+            status = self.status(step)
+            if status and status.get("snapshot_views"):
+                return Path(status["snapshot_views"])
         return None
+
+    @property
+    def log(self) -> Path:
+        return self.folder / LOG
+
+    # --- running -------------------------------------------------------------------------------
+
+    def start(self, executable: str) -> "Run":
+        """Starts the current command; a missing executable or one that cannot start raises OSError."""
+        self.executable, self.state, self.message, self.cancelling = executable, RUNNING, "", False
+        self._launch()
+        return self
+
+    def _launch(self):
+        (self.folder / ERRORS).unlink(missing_ok=True)
+        stop = self.stop_file()
+        if stop is not None:
+            stop.unlink(missing_ok=True)  # an earlier stop request was this run's, and it is answered
+        self.seen = None
+        with open(self.log, "ab") as log:
+            try:
+                self.process = subprocess.Popen([self.executable, "--error-json", str(self.folder / ERRORS),
+                                                 *self.steps[self.step]], stdout=log, stderr=subprocess.STDOUT,
+                                                stdin=subprocess.DEVNULL, cwd=self.folder,
+                                                start_new_session=True)  # Ctrl-C in Blender's terminal is not ours
+            except OSError:
+                if self.checkpoint() is None:  # a resumed run keeps its folder for another try
+                    self._discard()
+                raise
+        self.save()
+
+    def poll(self, finish) -> bool:
+        """Moves the run on, calling ``finish(run)`` when its last command has succeeded (an
+        exception there fails the run with its line); False once it has ended (done, failed,
+        interrupted)."""
+        if self.state != RUNNING:
+            return False
+        status = self.status()
+        if self.cancelling and status is not None and status["state"] == RUNNING:
+            self.stop_file().touch()  # its command has started: ask it
+        if self.process is None:  # started by a Blender before this one: its status says how it stands
+            return self._detached(status, finish)
+        code = self.process.poll()
+        if code is None:
+            return True
+        self.process = None
+        return self._ended(code, status, finish)
+
+    def _detached(self, status: dict | None, finish) -> bool:
+        state = status["state"] if status is not None else None
+        if state == RUNNING and (status["host"] != socket.gethostname() or alive(status["pid"])):
+            return True
+        if state in (DONE, FAILED, INTERRUPTED):
+            return self._ended(0 if state == DONE else 1, status, finish)
+        return self._end(INTERRUPTED, self._stopped(status["iteration"] if status else None, "when Blender closed"))
+
+    def _ended(self, code: int, status: dict | None, finish) -> bool:
+        if code == 0 and self.cancelling and self.step + 1 < len(self.steps):
+            self.step += 1  # stopped between commands: Resume starts the next
+            return self._end(INTERRUPTED, self._stopped(None, "between its commands"))
+        if code == 0 and self.step + 1 < len(self.steps):
+            self.step += 1
+            self._launch()
+            return True
+        if code == 0:
+            try:
+                finish(self)
+            except Exception as err:  # a brush that could not be made is a failed run, with its reason
+                return self._end(FAILED, f"{self.title}: {str(err).strip().splitlines()[-1]}")
+            return self._end(DONE, "")
+        if status is not None and status["state"] == INTERRUPTED:
+            return self._end(INTERRUPTED, self._stopped(status["iteration"]))
+        reason = self._reason(status)
+        if reason is not None:
+            self.reason = reason
+            return self._end(FAILED, f"{self.title}: {reason}")
+        if self.cancelling:
+            return self._end(INTERRUPTED, self._stopped(None))
+        return self._end(FAILED, self.last_line() or f"{self.steps[self.step][0]} stopped (exit status {code})")
+
+    def _reason(self, status: dict | None) -> str | None:
+        """Why the command failed, worded with this run's labels: its error file, else its status's reason."""
+        try:
+            fields = json.loads((self.folder / ERRORS).read_text())
+        except (OSError, ValueError):
+            fields = status.get("reason") if status else None
+        if not fields:
+            return None
+        if "words" not in fields:  # a crash: its line as it is
+            return fields["message"]
+        return Words.from_fields(fields["words"]).worded(by_label(self.labels))
+
+    def _stopped(self, iteration: int | None, when: str = "") -> str:
+        at = f" at iteration {iteration}" if iteration is not None else ""
+        kept = "checkpoint kept: Resume continues" if self.checkpoint() else "Resume runs it again"
+        return f"stopped{at}{' ' + when if when else ''}; {kept}"
+
+    def _end(self, state: str, message: str) -> bool:
+        self.state, self.message, self.process = state, message, None
+        if state == FAILED and self.checkpoint() is None:
+            self._discard()  # nothing half-written is left behind
+            self.message = message.replace(f"{self.folder}{os.sep}", "")  # its files named as the artist knows them
+        self.save()
+        return False
+
+    def _discard(self):
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+    def cancel(self) -> None:
+        """Asks the run to stop: the command under way through its stop file once it runs into
+        its run folder (it saves its checkpoint and exits), else after the command."""
+        if self.state != RUNNING:
+            return
+        self.cancelling = True
+        status = self.status()
+        if status is not None and status["state"] == RUNNING:
+            self.stop_file().touch()
+
+    def resume(self, executable: str) -> "Run":
+        """Runs the stopped command again, with --resume when its checkpoint is there, then the commands after it."""
+        args = self.steps[self.step]
+        if "--resume" in args:
+            args.remove("--resume")
+        if self.checkpoint() is not None:
+            args.append("--resume")
+        return self.start(executable)
+
+    def clear(self) -> None:
+        """Removes a run that is not running, its folder and checkpoint with it."""
+        if self.state != RUNNING:
+            self._discard()
 
     def last_line(self) -> str:
         text = self.log.read_text(errors="replace") if self.log.is_file() else ""
-        lines = [line.strip() for line in re.split(r"[\r\n]", text) if line.strip()]
+        lines = [line.strip() for line in text.replace("\r", "\n").split("\n") if line.strip()]
         return lines[-1] if lines else ""
 
-    def _read_progress(self):
-        if not self.log.is_file():
-            return
-        with open(self.log, "rb") as log:
-            log.seek(max(self.offset, log.seek(0, 2) - 4096))  # the bar's last redraw is near the end
-            tail = log.read().decode(errors="replace")
-        bars = BAR.findall(tail)
-        if bars:
-            iteration, total, eta, loss = bars[-1]
-            self.iteration, self.total, self.eta, self.loss = int(iteration), int(total), eta, loss or None
-
-    def status(self) -> str:
+    def line(self) -> str:
         """One line for the panel and the status bar."""
-        if self.state != "running":
+        if self.state != RUNNING:
             return f"{self.name}: {self.state}" + (f": {self.message}" if self.message else "")
-        command = self.steps[self.step][0]
-        if not self.total:
+        command, status = self.steps[self.step][0], self.status()
+        if status is None or status["state"] != RUNNING or not status["iteration"]:
             return f"{self.name}: {command} starting"
-        loss = f", loss {self.loss}" if self.loss else ""
-        return f"{self.name}: {command} {self.iteration}/{self.total}{loss}, ETA {self.eta}"
+        iteration, total, now = status["iteration"], status["total"], time.monotonic()
+        self.seen = self.seen or (iteration, now)
+        done, seconds = iteration - self.seen[0], now - self.seen[1]
+        eta = f", ETA {clock((total - iteration) * seconds / done)}" if done > 0 else ""
+        return f"{self.name}: {command} {iteration}/{total}, loss {status['loss']:.4g}{eta}"
+
+    @property
+    def iteration(self) -> int:
+        status = self.status()
+        return status["iteration"] if status else 0
+
+
+def load_runs(folder: Path) -> list:
+    """The runs recorded under ``folder``, oldest first."""
+    found = []
+    for record in folder.glob(f"*/{RECORD}"):
+        try:
+            found.append(Run.load(record.parent))
+        except (OSError, ValueError, KeyError):
+            continue  # a record half gone: not a run to offer
+    return sorted(found, key=lambda run: run.created)

@@ -1,29 +1,26 @@
 """The add-on's settings: its preferences, the generate options (one definition for the Brush
 from Text operator and the panel's fields, made from the run options that built.json carries:
-the labels, defaults, limits and choices of ``vdm-mitsuba generate``), and the flags they
-become on the command line."""
-import json
-from pathlib import Path
-
+the labels, defaults, limits and choices of ``vdm-mitsuba generate``, and its snapshot
+interval), fit's resolution (Brush from Sculpt's), and the flags they become on the command line."""
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
+
+from .runs import BUILT, BUILT_JSON
 
 AXES = [("blender", "Blender", "R = brush X, G = Y, B = normal (Blender's VDM Brush Baker)"),
         ("text2vdm", "Text2VDM release", "the authors' released EXRs (normal in G)"),
         ("3dcoat", "3D-Coat", "3D-Coat's 32-bit EXRs (Blender's axes)")]
 MASK_RATIOS = [("0.5", "Surface details (0.5)", "the mask holds for half the iterations (the paper's surface details)"),
                ("1", "Geometric structures (1)", "the mask holds throughout (the paper's geometric structures)")]
-BUILT_JSON = Path(__file__).with_name("built.json")  # written by vdm-mitsuba blender-extension
-BUILT = json.loads(BUILT_JSON.read_text()) if BUILT_JSON.is_file() else None
 # generate's flags of the options below: the run options', and the run folder's --snapshot-every
-GENERATE_FLAGS = {**{option["keyword"]: option["flag"] for option in (BUILT or {}).get("options", ())},
-                  "snapshot_every": "--snapshot-every"}
+GENERATE_FLAGS = {option["keyword"]: option["flag"]
+                  for option in [*(BUILT or {}).get("options", ()), *([BUILT["snapshot_every"]] if BUILT else [])]}
 
 
-def run_option_property(option: dict, update=None):
+def run_option_property(option: dict, update=None, **more):
     """A Blender property of a run option as built.json describes it (vdm_mitsuba.blender.extension.panel_options)."""
     common = {"name": option["label"], "description": f"{option['help']} ({option['flag']})",
-              "default": option["default"]}
+              "default": option["default"], **more}
     if option["choices"]:
         return EnumProperty(items=[(c, c, "") for c in option["choices"]], update=update, **common)
     limits = {key: option[key] for key in ("min", "max") if option[key] is not None}
@@ -31,17 +28,25 @@ def run_option_property(option: dict, update=None):
     return kind(**common, **(limits if kind is not StringProperty else {}))
 
 
-def text_options(update=None) -> dict:
-    """Brush from Text's properties; ``update`` is called when the prompt or guidance changes."""
+def built() -> dict:
     if BUILT is None:
         raise RuntimeError(f"{BUILT_JSON} is missing: install the zip that vdm-mitsuba blender-extension builds")
+    return BUILT
+
+
+def sculpt_resolution(**more):
+    """Brush from Sculpt's resolution: fit's, its label, default and limits."""
+    return run_option_property(built()["fit_resolution"], **more)
+
+
+def text_options(update=None) -> dict:
+    """Brush from Text's properties; ``update`` is called when the prompt or guidance changes."""
     return {
         "prompt": StringProperty(name="Prompt", description="what to sculpt; Compel weights: word+, word++, word-, "
                                  "(some words)1.3", default="", update=update),
         **{option["keyword"]: run_option_property(option, update if option["keyword"] == "guidance" else None)
-           for option in BUILT["options"]},
-        "snapshot_every": IntProperty(name="Snapshot every (iterations)", description="iterations between snapshots "
-                                      "and checkpoints (0 for none) (--snapshot-every)", default=500, min=0),
+           for option in built()["options"]},
+        "snapshot_every": run_option_property(built()["snapshot_every"]),
         "init_from_sculpt": BoolProperty(name="Start from Sculpt", description="the active sculpt, fitted, is the "
                                          "initial shape (generate --init)", default=False),
         "mask_group": StringProperty(name="Mask Group", description="vertex group of the active sculpt whose "
@@ -81,7 +86,7 @@ class VDM_MITSUBA_PG_settings(bpy.types.PropertyGroup):
 
     __annotations__ = dict(text_options(_prompt_changed),
                            weights=StringProperty(name="Weights", default=""),
-                           sculpt_resolution=IntProperty(name="Resolution", default=512, min=16, max=2048),
+                           sculpt_resolution=sculpt_resolution(),
                            in_axes=EnumProperty(name="Channels", items=AXES, default="blender"),
                            library_file=StringProperty(name="File", default="vdm-mitsuba.blend"),
                            catalog=StringProperty(name="Catalog", default=""))
