@@ -308,14 +308,19 @@ def test_uncached_hub_model_fails_fast_with_instructions():
 
 def test_prompts_import_compel_without_notices_and_leave_the_verbosity_as_it_was():
     """compel imports diffusers' pipelines, whose image processors announce a missing torchvision:
-    an API user parsing a prompt reads nothing of it, at transformers' verbosity of their choice."""
+    an API user parsing a prompt reads nothing of it, at transformers' verbosity of their choice.
+    Reading a prompt loads Compel's parser alone (no torch, no diffusers); the compel imported
+    after it, to encode, takes that parser as its own."""
     env = {k: v for k, v in os.environ.items() if k != "TRANSFORMERS_VERBOSITY"}
-    code = ("import transformers.utils.logging as logging; logging.set_verbosity_info()\n"
-            "from vdm_mitsuba.guidance.prompts import weighted_fragments\n"
-            "print(weighted_fragments('a horn++'), logging.get_verbosity())\n")
+    code = ("import sys\n"
+            "import transformers.utils.logging as logging; logging.set_verbosity_info()\n"
+            "from vdm_mitsuba.guidance.prompts import compel_package, prompt_parser, weighted_fragments\n"
+            "print(weighted_fragments('a horn++'), logging.get_verbosity(), 'torch' in sys.modules, "
+            "'diffusers' in sys.modules)\n"
+            "print(compel_package().prompt_parser is prompt_parser(), logging.get_verbosity())\n")
     done = subprocess.run([sys.executable, "-c", code], env=env, cwd=REPO, capture_output=True, text=True,
                           timeout=120)
-    assert (done.stdout, done.stderr) == ("[('a', 1.0), ('horn', 1.2100000000000002)] 20\n", "")
+    assert (done.stdout, done.stderr) == ("[('a', 1.0), ('horn', 1.2100000000000002)] 20 False False\nTrue 20\n", "")
 
 
 def test_path_that_is_neither_folder_nor_hub_id(tiny_folder):

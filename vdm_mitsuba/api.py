@@ -57,12 +57,12 @@ def load_guide(model: str = DEFAULT_MODEL, *, device: str = "cpu", precision: st
     device: 'cpu' or 'cuda'.  precision: one of PRECISIONS for the UNet and VAE.
     guidance: the default guidance of runs with this guide (se-sds, sds or csd).
     """
-    from .guidance import load_components, model_dtype
-
     check_device_precision(device, precision)
     if guidance not in GUIDANCE_NAMES:
         raise InputError.bad_value("guidance", guidance, f"one of {', '.join(GUIDANCE_NAMES)}")
     check_device(device)
+    from .guidance import load_components, model_dtype  # diffusers: once the device is known to run
+
     components = load_components(str(model), device, model_dtype(precision))
     return Guide(components, str(model), device, precision, guidance)
 

@@ -13,7 +13,7 @@ _PUBLIC = {
     "DEFAULT_MODEL": "defaults", "GUIDANCE_NAMES": "defaults", "NEGATIVE_PROMPT": "defaults",
     "MAX_CFG_SCALE": "defaults", "PRECISIONS": "defaults", "TEMPLATE": "defaults",
     "DiffusionComponents": "models", "load_components": "models", "model_dtype": "models",
-    "CSD": "sds", "check_inputs": "sds", "SDS": "sds", "ScoreDistillation": "sds",
+    "CSD": "sds", "check_inputs": "prompts", "SDS": "sds", "ScoreDistillation": "sds",
     "distillation_loss": "sds",
     "make_guidance": "sds", "sample_timestep": "sds", "timestep_bounds": "sds",
     "tiny_components": "tiny",

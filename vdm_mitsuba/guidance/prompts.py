@@ -8,16 +8,21 @@ Compel parses almost anything without complaint (``(horn`` becomes the literal t
 ``(horn)x1`` becomes "horn x1", A1111's ``(horn:1.3)`` becomes "horn:1 . 3" at weight 1), so
 ``check_syntax`` checks it first and names what it expected. ``flag`` in the checks is the
 keyword an error names first (``prompt``, ``negative_prompt``), which each door names its own way.
+
+Reading and checking a prompt needs no model, nor torch: Compel's parser alone is loaded for it
+(``prompt_parser``), so a check (``check_inputs``, the add-on's weights line) answers in about a
+second; the encoders import torch and the whole of Compel where they run.
 """
 import functools
+import importlib
+import importlib.util
 import re
-
-import torch
+import sys
+from pathlib import Path
 
 from ..errors import InputError
 from ..wording import Words, hint, named
-from .defaults import TEMPLATE
-from .models import DiffusionComponents
+from .defaults import GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT, TEMPLATE
 
 _OPERATORS = re.compile(r"\.(blend|and|add|swap|attend)\(|\b(with|use)Lora\(")
 _ESCAPED = re.compile(r"\\[()\"]")
@@ -29,19 +34,34 @@ _COLON_WEIGHT = re.compile(r":\s*[\d.]+\s*\)")
 
 
 @functools.cache
+def prompt_parser():
+    """Compel's prompt parser (compel.prompt_parser, which needs pyparsing alone), without the
+    compel package around it, whose import loads diffusers' pipelines (seconds). It is put in
+    sys.modules under its own name, so a compel imported later (``compel_package``) uses it."""
+    if "compel" in sys.modules:
+        return importlib.import_module("compel.prompt_parser")
+    source = Path(importlib.util.find_spec("compel").submodule_search_locations[0]) / "prompt_parser.py"
+    spec = importlib.util.spec_from_file_location("compel.prompt_parser", source)
+    parser = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = parser
+    spec.loader.exec_module(parser)
+    return parser
+
+
+@functools.cache
 def compel_package():
-    """The compel package (its prompt_parser loaded), imported with transformers' notices held
-    back: compel imports diffusers' pipelines, whose image processors (unused here) announce on
-    import that torchvision is missing. The verbosity is the caller's again afterwards."""
+    """The compel package, imported with transformers' notices held back: compel imports
+    diffusers' pipelines, whose image processors (unused here) announce on import that
+    torchvision is missing. The verbosity is the caller's again afterwards."""
     import transformers.utils.logging as logging
 
     verbosity = logging.get_verbosity()
     logging.set_verbosity_error()
     try:
         import compel
-        import compel.prompt_parser
     finally:
         logging.set_verbosity(verbosity)
+    compel.prompt_parser = prompt_parser()  # bound as an import binds it, also when it came first
     return compel
 
 
@@ -100,7 +120,7 @@ def weighted_fragments(text: str) -> list[tuple[str, float]]:
 
     "a dragon horn++" -> [("a dragon", 1.0), ("horn", 1.21)].
     """
-    parser = compel_package().prompt_parser
+    parser = prompt_parser()
     conjunction = parser.PromptParser().parse_conjunction(text)
     (prompt,) = conjunction.prompts
     assert isinstance(prompt, parser.FlattenedPrompt) and conjunction.weights == [1.0]
@@ -110,7 +130,7 @@ def weighted_fragments(text: str) -> list[tuple[str, float]]:
 
 def has_weighting(text: str) -> bool:
     """Whether Compel would weight any part of ``text`` differently from 1."""
-    parser = compel_package().prompt_parser
+    parser = prompt_parser()
     try:
         conjunction = parser.PromptParser().parse_conjunction(text)
     except (ValueError, parser.PromptParser.ParsingException):  # e.g. "(a, b).blend(x, y)"
@@ -131,18 +151,33 @@ def check_length(tokenizer, pieces: list[str], flag: str, prompt: str, templated
                                f"the text encoder's limit of {limit}"))
 
 
-@torch.no_grad()
-def encode_plain(components: DiffusionComponents, text: str) -> torch.Tensor:
+def check_inputs(name: str, prompt: str, cfg_scale: float = 100.0, negative_prompt: str = NEGATIVE_PROMPT) -> None:
+    """The checks of ``make_guidance`` that need no model (vdm_mitsuba.runs.checks.check_run makes them
+    before any run): the guidance name, the scale, the prompt and its weighting syntax. Each error
+    names the API keyword (the CLI names the flag)."""
+    if name not in GUIDANCE_NAMES:
+        raise InputError.bad_value("guidance", name, f"one of {', '.join(GUIDANCE_NAMES)}")
+    if not (isinstance(cfg_scale, (int, float)) and 0 < cfg_scale <= MAX_CFG_SCALE):
+        raise InputError.bad_value("cfg_scale", cfg_scale, f"a number in (0, {MAX_CFG_SCALE:g}]")
+    check_guidance_prompt(prompt, name, "prompt")
+    if has_weighting(negative_prompt):
+        raise InputError.bad_value("negative_prompt", negative_prompt, "plain text, the negative prompt is not "
+                                   "weighted")
+
+
+def encode_plain(components, text: str):
     """(1, L, D) last hidden states of ``text`` padded to L tokens, as diffusers' SD pipelines
-    build their prompt embeddings (no weighting)."""
+    build their prompt embeddings (no weighting); ``components`` a DiffusionComponents."""
+    import torch
+
     tokenizer, encoder = components.tokenizer, components.text_encoder
     ids = tokenizer(text, padding="max_length", max_length=tokenizer.model_max_length,
                     truncation=True, return_tensors="pt").input_ids
-    return encoder(ids.to(encoder.device))[0]
+    with torch.no_grad():
+        return encoder(ids.to(encoder.device))[0]
 
 
-@torch.no_grad()
-def encode_weighted(components: DiffusionComponents, text: str) -> torch.Tensor:
+def encode_weighted(components, text: str):
     """(1, L, D) Compel embedding of ``text`` with token weights applied.
 
     Weight s >= 1 on a token: e_w = e_0 + s (e - e_0) at that token only, e the token's
@@ -152,7 +187,10 @@ def encode_weighted(components: DiffusionComponents, text: str) -> torch.Tensor:
     LAST_HIDDEN_STATES_NORMALIZED is Compel's choice for SD <= 2.1 (the final layer norm's
     output, which is what SD was trained on).
     """
+    import torch
+
     package = compel_package()
     weighting = package.Compel(tokenizer=components.tokenizer, text_encoder=components.text_encoder,
                                returned_embeddings_type=package.ReturnedEmbeddingsType.LAST_HIDDEN_STATES_NORMALIZED)
-    return weighting(text)
+    with torch.no_grad():
+        return weighting(text)

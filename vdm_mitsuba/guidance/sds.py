@@ -14,7 +14,7 @@ from ..errors import InputError, say
 from ..step import Step
 from ..wording import Words, bare
 from . import prompts
-from .defaults import DEFAULT_MODEL, GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT
+from .defaults import DEFAULT_MODEL, NEGATIVE_PROMPT
 from .models import DiffusionComponents
 
 
@@ -147,20 +147,6 @@ class CSD(ScoreDistillation):
         return self.cfg_scale * (eps_text - eps_ref)
 
 
-def check_inputs(name: str, prompt: str, cfg_scale: float = 100.0, negative_prompt: str = NEGATIVE_PROMPT) -> None:
-    """The checks of ``make_guidance`` that need no model (vdm_mitsuba.runs.checks.check_run makes them
-    before any run): the guidance name, the scale, the prompt and its weighting syntax. Each error
-    names the API keyword (the CLI names the flag)."""
-    if name not in GUIDANCE_NAMES:
-        raise InputError.bad_value("guidance", name, f"one of {', '.join(GUIDANCE_NAMES)}")
-    if not (isinstance(cfg_scale, (int, float)) and 0 < cfg_scale <= MAX_CFG_SCALE):
-        raise InputError.bad_value("cfg_scale", cfg_scale, f"a number in (0, {MAX_CFG_SCALE:g}]")
-    prompts.check_guidance_prompt(prompt, name, "prompt")
-    if prompts.has_weighting(negative_prompt):
-        raise InputError.bad_value("negative_prompt", negative_prompt, "plain text, the negative prompt is not "
-                                   "weighted")
-
-
 def make_guidance(name: str, components: DiffusionComponents, prompt: str,
                   cfg_scale: float = 100.0, use_template: bool = True,
                   negative_prompt: str = NEGATIVE_PROMPT) -> ScoreDistillation:
@@ -171,7 +157,7 @@ def make_guidance(name: str, components: DiffusionComponents, prompt: str,
     ``prompt`` carries weighting syntax only for se-sds; the plain guidances refuse it.
     ``cfg_scale`` in (0, MAX_CFG_SCALE]; it runs on the components' device and dtype.
     """
-    check_inputs(name, prompt, cfg_scale, negative_prompt)
+    prompts.check_inputs(name, prompt, cfg_scale, negative_prompt)
     prediction = components.scheduler.config.prediction_type
     if prediction != "epsilon":
         raise InputError(Words(bare("model"), f": expected an epsilon-prediction model such as {DEFAULT_MODEL}, "

@@ -29,8 +29,6 @@ from ..errors import InputError, Interrupted
 from ..files import atomic_path, check_output_path, write_exr, write_png
 from ..grid import grid_faces, vdm_to_vertices
 from ..initial import initial_vdm, load_mask
-from ..laplacian import mesh_laplacian
-from ..loop import Level, Optimisation, Schedule, coarse_to_fine
 from ..vdm import resample
 from ..wording import Words, bare
 
@@ -182,17 +180,21 @@ class RunFolder:
             return None
 
 
-def build_optimisation(config: RunConfig, loss_term) -> Schedule:
+def build_optimisation(config: RunConfig, loss_term):
     """The optimisation of ``config`` under ``loss_term``: one level, or coarse to fine with
     ``optim.coarse_resolution``. Each level has the Laplacian of the initial shape at its own
     resolution, and ``loss_term`` is wrapped by the regularised baseline when
-    ``optim.laplacian_reg`` > 0."""
+    ``optim.laplacian_reg`` > 0. A vdm_mitsuba.loop.Schedule (torch and the renderer are
+    imported here, so a run folder's names and checks cost no torch)."""
+    from ..laplacian import mesh_laplacian
+    from ..loop import Optimisation, Schedule, coarse_to_fine
+
     grid, optim = config.grid, config.optim
 
     def initial_vertices(resolution: int) -> np.ndarray:
         return vdm_to_vertices(initial_vdm(grid.init, resolution, grid.init_axes))
 
-    def make_level(level: Level, vertices0: np.ndarray, start: int) -> Optimisation:
+    def make_level(level, vertices0: np.ndarray, start: int) -> Optimisation:
         rest = initial_vertices(level.resolution)
         laplacian = mesh_laplacian(optim.laplacian, rest, grid_faces(level.resolution))
         term = loss_term
@@ -238,12 +240,12 @@ def run_threads(folder: RunFolder, threads: int | None = None) -> int:
     return threads or torch.get_num_threads()
 
 
-def save_checkpoint(path: Path, run: Schedule, config: RunConfig, threads: int) -> None:
+def save_checkpoint(path: Path, run, config: RunConfig, threads: int) -> None:
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez(f, config=np.array(config.to_toml()), threads=np.array(threads), **run.state_dict())
 
 
-def load_checkpoint(path: Path, run: Schedule, config: RunConfig) -> None:
+def load_checkpoint(path: Path, run, config: RunConfig) -> None:
     if not path.is_file():
         raise InputError(Words(bare("resume"), f": no checkpoint at {path}"))
     with np.load(path) as saved:
@@ -256,7 +258,7 @@ def load_checkpoint(path: Path, run: Schedule, config: RunConfig) -> None:
     run.load_state_dict(state)
 
 
-def write_snapshot(folder: Path, run: Schedule) -> None:
+def write_snapshot(folder: Path, run) -> None:
     folder.mkdir(exist_ok=True)
     name = f"iter_{run.iteration:06d}"
     write_exr(folder / f"{name}.exr", run.vdm())

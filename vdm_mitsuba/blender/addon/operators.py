@@ -41,6 +41,8 @@ def known_runs() -> list:
     if LOADED != [folder]:
         RUNS[:] = load_runs(folder)
         LOADED[:] = [folder]
+        for run in RUNS:  # one still going may have commands left to start
+            run.executable = bpy.path.abspath(preferences().executable)
         if any(run.state == RUNNING for run in RUNS) and not bpy.app.timers.is_registered(poll_runs):
             bpy.app.timers.register(poll_runs, first_interval=0.5)
     return RUNS
