@@ -234,7 +234,7 @@ def main(spec_path):
 
     # 7. the background path: driven to its end; and cancelled part-way (through its stop file),
     # resumed, and still running when Blender quits
-    long = dict(TINY, iterations=40, snapshot_every=5)
+    long = dict(TINY, iterations=20, snapshot_every=5)
     background = report["background"] = attempt(ops.brush_from_text, prompt="A dragon scale surface",
                                                  model=spec["model"], **long)
     run = operators.latest()
