@@ -22,7 +22,7 @@ def check_counts(**counts) -> None:
     renders: keyword=value) that is not a positive integer."""
     for name, value in counts.items():
         if not (isinstance(value, int) and value >= 1):
-            raise InputError(f"{name} = {value!r}: expected a positive integer", name)
+            raise InputError.bad_value(name, value, "a positive integer")
 
 
 def _use_egl_without_display():
