@@ -5,11 +5,13 @@ temporary folder by the test. It installs the extension zip with Blender's own i
 uses the add-on as a script would: each operator with ``wait=True``, the background path driven
 by calling the add-on's timer function (the bpy module runs no event loop, SPEC section 6).
 SPEC names ``zip``, ``out`` (a folder), ``model`` (the tiny model), ``plane`` (``vertices`` /
-``faces`` .npy and ``dabs``), ``imports`` (EXRs) and ``missing`` (an executable that does not exist).
+``faces`` .npy and ``dabs``), ``imports`` (EXRs), ``changed`` (an EXR copied over the first import
+before it is imported again) and ``missing`` (an executable that does not exist).
 It writes one JSON report to OUT/report.json.
 """
 import importlib
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -225,7 +227,30 @@ def main(spec_path):
                                               - blender_dab.image_pixels(mine)[0]).max())
     report["library"]["image_differences"] = differences
 
-    # 7. the background path: driven to its end; and cancelled part-way, then resumed
+    # 7. no brush replaces another: the same object sculpted, brushed, sculpted anew and brushed
+    # again gives two brushes; the same EXR imported again (changed on disk) updates its own brush
+    twice = report["twice"] = {}
+    obj = grid("Twice", 32)
+    twice[0] = attempt(ops.brush_from_sculpt, resolution=128, wait=True)
+    bpy.ops.object.mode_set(mode="OBJECT")  # the sculpt changed: its bump twice as tall
+    co = np.empty(len(obj.data.vertices) * 3, np.float32)
+    obj.data.vertices.foreach_get("co", co)
+    co[2::3] *= 2
+    obj.data.vertices.foreach_set("co", co)
+    obj.data.update()
+    twice[1] = attempt(ops.brush_from_sculpt, resolution=128, wait=True)
+    for k in (0, 1):
+        (name,) = twice[k]["new_brushes"]
+        info = twice[k]["brush"] = brush_report(name)
+        arrays[f"twice_{k}"] = info.pop("pixels")
+    shutil.copy(spec["changed"], imports[0])
+    again = report["import_again"] = attempt(ops.import_vdm, directory=str(imports[0].parent),
+                                             files=[{"name": imports[0].name}], in_axes="text2vdm", wait=True)
+    again["brush"] = brush_report(imports[0].stem)
+    arrays["import_again"] = again["brush"].pop("pixels")
+    again["named"] = sorted(b.name for b in bpy.data.brushes if b.library is None and b.name.startswith("bump"))
+
+    # 8. the background path: driven to its end; and cancelled part-way, then resumed
     long = dict(TINY, iterations=40, snapshot_every=5)
     background = report["background"] = attempt(ops.brush_from_text, prompt="A dragon scale surface",
                                                  model=spec["model"], **long)
@@ -245,8 +270,9 @@ def main(spec_path):
     bpy.context.scene.vdm_mitsuba.mask_group = "mask"
     report["panel_draw"] = draw_panel()
     resumed = report["resumed"] = attempt(ops.resume, wait=True)
-    resumed.update(state=run.state, exr=str(run.output(0)),
-                   brush=bpy.data.brushes["A dragon scale surface"]["vdm_mitsuba_source"])
+    (name,) = resumed["new_brushes"]  # the second brush of that name: "A dragon scale surface.001"
+    resumed.update(state=run.state, exr=str(run.output(0)), name=name,
+                   brush=bpy.data.brushes[name]["vdm_mitsuba_source"])
 
     report["runs"] = sorted(p.name for p in runs_folder().iterdir())
     report["runs_folder"] = str(runs_folder())

@@ -150,9 +150,10 @@ def ripples(resolution: int, height: float) -> np.ndarray:
 @pytest.fixture(scope="module")
 def library_run(tmp_path_factory):
     """A library written in two goes: a horn (prompt in its TOML) and ripples with the default
-    catalogs, then through the CLI the leaning bump and a lower horn of the same prompt (replacing
-    the first) in one --catalog at 256 px. The source EXRs are deleted; then a fresh Blender
-    registers the folder as an asset library, activates each brush from it and sculpts a dab."""
+    catalogs, then through the CLI, in one --catalog at 256 px, the leaning bump, the horn's EXR
+    changed (updating its brush) and other ripples of the same name (a brush of their own:
+    ripples.001). The source EXRs are deleted; then a fresh Blender registers the folder as an
+    asset library, activates each brush from it and sculpts a dab."""
     from vdm_mitsuba.cli import main
 
     python = blender_python()
@@ -169,12 +170,15 @@ def library_run(tmp_path_factory):
     catalogs_first = read_catalogs(library / CATALOGS_FILE)
 
     write_exr(horn, spike_vdm(128, height=0.5))
+    (source / "other").mkdir()
+    write_exr(source / "other" / "ripples.exr", ripples(128, 0.08))
     with contextlib.redirect_stdout(io.StringIO()) as printed:
-        status = main(["blender-library", str(source / "bump.exr"), str(horn), "--out", str(library / "brushes.blend"),
-                       "--catalog", "Text2VDM/bumps", "--resolution", "256"])
-    names = {"ripples": "ripples", "horn": "a horn of a deer", "bump": "bump"}
+        status = main(["blender-library", str(source / "bump.exr"), str(horn), str(source / "other" / "ripples.exr"),
+                       "--out", str(library / "brushes.blend"), "--catalog", "Text2VDM/bumps", "--resolution", "256"])
+    names = {"ripples": "ripples", "horn": "a horn of a deer", "bump": "bump", "other/ripples": "ripples.001"}
     export_brush(source / "ripples.exr", expected / "ripples.exr")
-    for stem in ("horn", "bump"):
+    for stem in ("horn", "bump", "other/ripples"):
+        (expected / stem).parent.mkdir(exist_ok=True)
         export_brush(source / f"{stem}.exr", expected / f"{stem}.exr", resolution=256)
     shutil.rmtree(source)  # the library must not need them
 
@@ -189,8 +193,9 @@ def library_run(tmp_path_factory):
 
 def test_library_lists_brushes_and_keeps_earlier_ones(library_run):
     run = library_run
-    assert run["first"].added == ["a horn of a deer", "ripples"] and run["first"].replaced == []
-    assert run["status"] == 0 and "replaced 'a horn of a deer'" in run["printed"] and "3 in all" in run["printed"]
+    assert run["first"].added == ["a horn of a deer", "ripples"] and run["first"].updated == []
+    assert run["status"] == 0 and "added 'bump', 'ripples.001'; updated (from the same EXR) 'a horn of a deer'; " \
+        "4 in all" in run["printed"], run["printed"]
     assert run["report"]["listed"] == sorted(run["names"].values())
     # nothing beside the library but its catalogs: no .blend1 backup, no temporary file
     assert sorted(p.name for p in run["library"].iterdir()) == [CATALOGS_FILE, "brushes.blend"]
@@ -210,9 +215,10 @@ def test_library_catalogs(library_run):
     brushes = run["report"]["brushes"]
     assert brushes["ripples"]["catalog_id"] == catalogs["surface details"]
     assert brushes["a horn of a deer"]["catalog_id"] == brushes["bump"]["catalog_id"] == catalogs["Text2VDM/bumps"]
+    assert brushes["ripples.001"]["catalog_id"] == catalogs["Text2VDM/bumps"]
 
 
-@pytest.mark.parametrize("stem", ["ripples", "horn", "bump"])
+@pytest.mark.parametrize("stem", ["ripples", "horn", "bump", "other/ripples"])
 def test_library_brush_from_the_asset_system(library_run, stem):
     """Each brush, activated from the registered library after its EXR was deleted: the settings
     of blender-brush, the packed image equal to what export writes, our thumbnail, and a dab equal
@@ -271,7 +277,7 @@ def test_library_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, monk
              ([str(good)], tmp_path / "nowhere" / "a.blend", [], "output folder"),
              ([str(good)], out / "a.txt", [], "a.txt: expected a library file name ending in .blend"),
              ([str(good)], out / "a.blend", ["--catalog", "horns:big"], "--catalog 'horns:big': expected"),
-             ([str(good), str(good)], out / "a.blend", [], "two brushes would both be named 'good'")]
+             ([str(good), str(tmp_path / "." / "good.exr")], out / "a.blend", [], "good.exr: given twice")]
     for brushes, target, flags, message in cases:
         capsys.readouterr()
         assert main(["blender-library", *brushes, "--out", str(target), *flags]) == 2, message

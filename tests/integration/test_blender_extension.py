@@ -42,8 +42,9 @@ def extension(tmp_path_factory, tiny_model):
     shutil.copy(ROOT / "scenes" / "leaning_bump.exr", imports / "bump.exr")
     write_exr(imports / "horn.exr", spike_vdm(128)[..., [0, 2, 1]] * np.float32([-1, 1, 1]))  # the authors' axes
     (imports / "horn.toml").write_text('[guidance]\nprompt = "a spiral  horn"\n')
+    write_exr(tmp / "bump_changed.exr", 0.5 * read_exr(imports / "bump.exr"))  # copied over bump.exr, imported again
     spec = {"zip": str(tmp / "vdm-mitsuba.zip"), "out": str(tmp), "model": str(tiny_model), "library": str(library),
-            "imports": [str(imports / "bump.exr"), str(imports / "horn.exr")],
+            "imports": [str(imports / "bump.exr"), str(imports / "horn.exr")], "changed": str(tmp / "bump_changed.exr"),
             "missing": str(tmp / "nowhere" / "vdm-mitsuba"),
             "plane": {"vertices": str(tmp / "plane_vertices.npy"), "faces": str(tmp / "plane_faces.npy"),
                       "dabs": [{"location": d.location, "radius": d.radius, "strength": d.strength} for d in DABS]}}
@@ -55,7 +56,7 @@ def extension(tmp_path_factory, tiny_model):
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     with np.load(tmp / "arrays.npz") as arrays:
         return {"report": json.loads((tmp / "report.json").read_text()), "arrays": dict(arrays), "tmp": tmp,
-                "imports": imports}
+                "imported": {"horn": imports / "horn.exr", "bump": ROOT / "scenes" / "leaning_bump.exr"}}
 
 
 def test_zip_holds_the_add_on_and_the_brush_settings(tmp_path):
@@ -177,7 +178,7 @@ def test_import_makes_brushes_in_the_chosen_channels(extension, tmp_path):
         brush = imported["brushes"][name]
         check_brush(brush, name, f"{stem}.exr")
         assert brush["in_axes"] == "text2vdm"
-        export_brush(extension["imports"] / f"{stem}.exr", tmp_path / f"{stem}.exr", source="text2vdm")
+        export_brush(extension["imported"][stem], tmp_path / f"{stem}.exr", source="text2vdm")
         np.testing.assert_array_equal(extension["arrays"][f"import_{name}"], read_exr(tmp_path / f"{stem}.exr"))
 
 
@@ -187,6 +188,28 @@ def test_library_holds_the_files_brushes_as_they_are(extension):
     assert library["result"] == ["FINISHED"] and library["listed"] == names
     assert library["image_differences"] == {name: 0.0 for name in names}
     assert library["new_runs"] == []  # its work folder is gone; the library is in the registered folder
+
+
+def test_no_brush_replaces_another(extension, tmp_path):
+    """The same object sculpted, brushed, sculpted anew and brushed again: two brushes, the second
+    under Blender's next free name, each with its own run's pixels. The same EXR imported again
+    after it changed on disk: its own brush updated, no second one."""
+    twice = extension["report"]["twice"]
+    assert [twice[k]["new_brushes"] for k in ("0", "1")] == [["Twice"], ["Twice.001"]]
+    for k, name in (("0", "Twice"), ("1", "Twice.001")):
+        check_brush(twice[k]["brush"], name, "Twice.exr")
+        export_brush(twice[k]["brush"]["source"], tmp_path / f"{k}.exr", resolution=128)
+        np.testing.assert_array_equal(extension["arrays"][f"twice_{k}"], read_exr(tmp_path / f"{k}.exr"))
+    first, second = (extension["arrays"][f"twice_{k}"] for k in ("0", "1"))
+    assert np.abs(second).max() > 1.5 * np.abs(first).max()  # the taller bump's brush
+    assert twice["0"]["brush"]["source"] != twice["1"]["brush"]["source"]  # a run folder each
+
+    again = extension["report"]["import_again"]
+    assert again["result"] == ["FINISHED"] and again["new_brushes"] == [] and again["named"] == ["bump"]
+    check_brush(again["brush"], "bump", "bump.exr")
+    export_brush(extension["tmp"] / "bump_changed.exr", tmp_path / "changed.exr", source="text2vdm")
+    np.testing.assert_array_equal(extension["arrays"]["import_again"], read_exr(tmp_path / "changed.exr"))
+    assert not np.array_equal(extension["arrays"]["import_again"], extension["arrays"]["import_bump"])
 
 
 def test_background_run_reports_progress_to_its_end(extension):
@@ -205,10 +228,11 @@ def test_cancel_keeps_the_checkpoint_and_resume_ends_as_an_uninterrupted_run(ext
     assert cancelled["state"] == "cancelled" and cancelled["checkpoint_kept"]
     assert re.fullmatch(r"cancelled at iteration \d+; checkpoint kept: Resume continues", cancelled["message"])
     assert resumed["result"] == ["FINISHED"] and resumed["state"] == "done" and resumed["brush"] == resumed["exr"]
+    assert resumed["name"] == "A dragon scale surface.001"  # beside the background run's brush of that prompt
     assert resumed["exr"] != report["background"]["exr"]
     np.testing.assert_array_equal(read_exr(resumed["exr"]), read_exr(report["background"]["exr"]))
     # the run folders left: one per brush made (the cancelled one resumed), none for checks or failures
-    assert len(report["runs"]) == 5
+    assert len(report["runs"]) == 8
 
 
 def test_panel_offers_every_way_to_a_brush_and_the_run(extension):

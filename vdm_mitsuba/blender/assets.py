@@ -8,10 +8,15 @@ since bpy pins numpy<2), so it imports only bpy, numpy and the standard library:
   so the brush settings have this one definition;
 - ``blender-library`` runs ``BLENDER_PYTHON -P blender/assets.py SPEC.json`` (``-P`` keeps this
   package's folder off sys.path). SPEC names ``library`` (an existing .blend to add to, or null),
-  ``save`` (where to write the result) and ``brushes``: each a ``name``, ``exr`` (the exported
-  brush, packed into the file), ``preview`` (an .npy of (H, W, 3) floats in [0, 1], row 0 at the
-  top), ``description`` and ``catalog_id``. It prints one JSON line: the brushes added, those
-  replaced (same name) and all brush assets now in the file.
+  ``save`` (where to write the result) and ``brushes``: each a ``name``, ``source`` (the EXR the
+  brush is made from, absolute), ``exr`` (the exported brush, packed into the file), ``preview``
+  (an .npy of (H, W, 3) floats in [0, 1], row 0 at the top), ``description`` and ``catalog_id``.
+  It prints one JSON line: the brushes added, those updated (made from the same source before)
+  and all brush assets now in the file.
+
+No brush replaces another: a brush knows the EXR it was made from (its ``SOURCE`` custom
+property), a brush from the same EXR is updated under its own name, and a new one whose name is
+taken gets Blender's next free name (``Grid.001``), as ``bpy.data.brushes.new`` gives it.
 
 Facts this relies on (bpy 5.0.1, SPEC section 5): a brush made with ``brushes.new`` whose image is
 loaded from a file and packed, marked with ``asset_mark`` and saved with ``save_as_mainfile``,
@@ -21,6 +26,8 @@ sculpt mode; an ID preview's pixels set from Python are kept in the file (8 bits
 import json
 import sys
 from pathlib import Path
+
+SOURCE = "vdm_mitsuba_source"  # a brush's custom property: the EXR it was made from
 
 
 def make_vdm_brush(bpy, name, exr):
@@ -71,6 +78,11 @@ def remove_brush(bpy, brush):
             bpy.data.images.remove(image)
 
 
+def own_brush(bpy, source):
+    """The open file's own brush made from EXR ``source`` (a path as stored in ``SOURCE``), or None."""
+    return next((b for b in bpy.data.brushes if b.library is None and b.get(SOURCE) == str(source)), None)
+
+
 def set_preview(brush, pixels):
     """The asset's thumbnail from (H, W, 3) floats in [0, 1], row 0 at the top."""
     import numpy as np
@@ -106,26 +118,29 @@ def write_library(bpy, spec):
     else:
         bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.context.preferences.filepaths.save_version = 0  # no .blend1 backup of the temporary file
-    replaced = []
-    for entry in spec["brushes"]:
-        old = bpy.data.brushes.get(entry["name"])
-        if old is not None and old.library is None:
-            replaced.append(old.name)
-            remove_brush(bpy, old)
+    names = {}  # entry index: the name of the brush it updates
+    for k, entry in enumerate(spec["brushes"]):
+        own = own_brush(bpy, entry["source"])
+        if own is not None:
+            names[k] = own.name
+            remove_brush(bpy, own)
     obj = sculpt_object(bpy)
-    added = []
-    for entry in spec["brushes"]:
-        brush = make_brush_asset(bpy, entry["name"], entry["exr"], entry["description"])
+    added, updated = [], []
+    # the updated brushes first, so each takes its own name back before a new brush could take it
+    for k in sorted(range(len(spec["brushes"])), key=lambda k: k not in names):
+        entry = spec["brushes"][k]
+        brush = make_brush_asset(bpy, names.get(k, entry["name"]), entry["exr"], entry["description"])
+        brush[SOURCE] = entry["source"]
         brush.asset_data.catalog_id = entry["catalog_id"]
         set_preview(brush, np.load(entry["preview"]))
-        added.append(brush.name)
+        (updated if k in names else added).append(brush.name)
     bpy.ops.object.mode_set(mode="OBJECT")
     mesh = obj.data
     bpy.data.objects.remove(obj)
     bpy.data.meshes.remove(mesh)
     bpy.ops.wm.save_as_mainfile(filepath=spec["save"], check_existing=False)
     assets = sorted(b.name for b in bpy.data.brushes if b.asset_data is not None and b.library is None)
-    return {"added": added, "replaced": replaced, "assets": assets}
+    return {"added": added, "updated": updated, "assets": assets}
 
 
 def main(spec_path):

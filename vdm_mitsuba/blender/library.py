@@ -101,10 +101,11 @@ VERSION 1
 
 
 class Library(NamedTuple):
-    """What ``write_library`` wrote: the .blend, the brush names added and replaced, all its brushes."""
+    """What ``write_library`` wrote: the .blend, the names of the brushes added and of those updated
+    (made from the same EXR before), all its brushes."""
     path: Path
     added: list[str]
-    replaced: list[str]
+    updated: list[str]
     brushes: list[str]
 
 
@@ -176,8 +177,9 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
     Each brush is what ``export`` writes with its defaults (``resolution`` None keeps the EXR's
     size, faded to zero at the inscribed circle; ``in_axes`` the files' channels preset, as
     ``--in-axes``), packed; named by ``brush_name``; in ``catalog`` (a path like
-    'Text2VDM/horns') or ``default_catalog``. A brush already in the file with the same name is
-    replaced.
+    'Text2VDM/horns') or ``default_catalog``. A brush the file holds from the same EXR (by its
+    absolute path) is updated under its own name; a new brush whose name is taken gets Blender's
+    next free one (``horn.001``): no brush replaces another.
     """
     from ..evaluate import brush_prompt, shaded_renders
     from ..export import export_brush
@@ -188,11 +190,12 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
     if not brushes:
         raise InputError("expected at least one brush EXR")
     catalog = check_catalog(catalog) if catalog is not None else None
+    sources = [Path(exr).resolve() for exr in brushes]
+    twice = next((exr for k, exr in enumerate(brushes) if sources[k] in sources[:k]), None)
+    if twice is not None:
+        raise InputError(f"{twice}: given twice: expected each brush EXR once")
     prompts = [brush_prompt(exr) for exr in brushes]
     names = [brush_name(exr, prompt) for exr, prompt in zip(brushes, prompts, strict=True)]
-    repeated = sorted({name for name in names if names.count(name) > 1})
-    if repeated:
-        raise InputError(f"two brushes would both be named {repeated[0]!r}: give them different prompts or file names")
     catalogs_path = out.parent / CATALOGS_FILE
     catalogs = read_catalogs(catalogs_path)
     known = dict(catalogs)
@@ -206,7 +209,8 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
             vdm = read_exr(exported[k])
             np.save(work / f"{k}_preview.npy", shaded_renders(vdm, 1, PREVIEW_SIZE)[0])
             path = catalog or default_catalog(vdm)
-            entries.append({"name": name, "exr": str(exported[k]), "preview": str(work / f"{k}_preview.npy"),
+            entries.append({"name": name, "source": str(sources[k]), "exr": str(exported[k]),
+                            "preview": str(work / f"{k}_preview.npy"),
                             "catalog_id": catalogs.setdefault(path, str(uuid.uuid5(_CATALOG_NAMESPACE, path))),
                             "description": (f"Text2VDM brush for {prompt!r}. " if prompt else "VDM brush. ")
                             + f"Made by vdm-mitsuba from {Path(exr).name} ({vdm.shape[0]} px). Settings: {SETTINGS}."})
@@ -226,4 +230,4 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
                 with atomic_path(catalogs_path) as cats:
                     text = catalogs_path.read_text() if catalogs_path.is_file() else CATALOGS_HEADER
                     cats.write_text(text + ("" if text.endswith("\n") else "\n") + catalog_lines(new))
-    return Library(out, report["added"], report["replaced"], report["assets"])
+    return Library(out, report["added"], report["updated"], report["assets"])

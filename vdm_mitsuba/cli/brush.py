@@ -130,10 +130,10 @@ def run_blender_library(args) -> int:
     from ..blender.library import write_library
 
     library = write_library(args.brushes, args.out, args.catalog, args.resolution, args.in_axes)
-    replaced = f" (replaced {', '.join(map(repr, library.replaced))})" if library.replaced else ""
-    print(f"wrote {library.path}: added {len(library.added)} brush{'es' * (len(library.added) > 1)}{replaced}, "
-          f"{len(library.brushes)} in all; in Blender add {library.path.parent.resolve()} in Preferences > "
-          f"File Paths > Asset Libraries")
+    done = [f"{what} {', '.join(map(repr, names))}" for what, names in (
+        ("added", library.added), ("updated (from the same EXR)", library.updated)) if names]
+    print(f"wrote {library.path}: {'; '.join(done)}; {len(library.brushes)} in all; "
+          f"in Blender add {library.path.parent.resolve()} in Preferences > File Paths > Asset Libraries")
     return 0
 
 

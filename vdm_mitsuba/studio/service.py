@@ -135,7 +135,7 @@ class StudioService:
         with atomic_path(archive) as tmp, zipfile.ZipFile(tmp, "w") as zipped:
             for path in sorted(folder.iterdir()):
                 zipped.write(path, path.name)
-        (name,) = library.added + library.replaced
+        (name,) = library.added + library.updated
         resampled = "" if resolution is None else (f", resampled from {size} to {resolution} px (Blender's VDM "
                                                    f"brushes are {RESOLUTIONS[0]} to {RESOLUTIONS[-1]} px)")
         return archive, f"Blender library {archive.name}: the brush \"{name}\"{resampled}."

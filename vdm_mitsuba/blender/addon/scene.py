@@ -14,7 +14,8 @@ import numpy as np
 
 from . import blender_assets
 
-SOURCE, AXES = "vdm_mitsuba_source", "vdm_mitsuba_in_axes"  # a brush's custom properties: its EXR, its channels
+SOURCE = blender_assets.SOURCE  # a brush's custom properties: the EXR it came from,
+AXES = "vdm_mitsuba_in_axes"  # and that EXR's channels
 
 
 class UserError(Exception):
@@ -108,13 +109,18 @@ def mode(context, obj, wanted: str):
 
 
 def add_brush(context, name: str, exr, description: str, source, in_axes: str, sculpt=None):
-    """A brush asset ``name`` of the open file from EXR ``exr`` (what ``export`` wrote), replacing a
-    local one of that name, activated as the sculpt brush on mesh ``sculpt`` (left in sculpt
-    mode), or on a stand-in mesh removed afterwards. ``source`` and ``in_axes`` say what
-    Save to Library hands to ``blender-library``."""
-    old = bpy.data.brushes.get(name)
-    if old is not None and old.library is None:
-        blender_assets.remove_brush(bpy, old)
+    """A brush asset of the open file from EXR ``exr`` (what ``export`` wrote), activated as the
+    sculpt brush on mesh ``sculpt`` (left in sculpt mode), or on a stand-in mesh removed
+    afterwards. ``source`` and ``in_axes`` say what Save to Library hands to ``blender-library``.
+
+    No brush replaces another: the brush made from the same ``source`` before is updated under
+    its own name; else the brush is ``name``, or Blender's next free name (``Grid.001``) when
+    that is taken."""
+    source = str(source)
+    own = blender_assets.own_brush(bpy, source)
+    if own is not None:
+        name = own.name
+        blender_assets.remove_brush(bpy, own)
     stand_in = None
     if sculpt is None or sculpt.name not in context.view_layer.objects:
         was = context.active_object
@@ -126,7 +132,7 @@ def add_brush(context, name: str, exr, description: str, source, in_axes: str, s
         if sculpt.mode != "SCULPT":
             bpy.ops.object.mode_set(mode="SCULPT")
     brush = blender_assets.make_brush_asset(bpy, name, str(exr), description)
-    brush[SOURCE], brush[AXES] = str(source), in_axes
+    brush[SOURCE], brush[AXES] = source, in_axes
     bpy.ops.brush.asset_activate(asset_library_type="LOCAL", relative_asset_identifier="Brush/" + brush.name)
     if stand_in is not None:
         mesh = stand_in.data
