@@ -112,10 +112,11 @@ def test_a_blank_prompt_and_a_missing_clip_are_named_by_their_keywords(tmp_path,
     (["--prompt", " "], ["--prompt", "non-empty"]),
     (["--prompt", "a bump", "--clip", "nobody/no-such-clip"],
      ["--clip nobody/no-such-clip", "HF_HUB_OFFLINE", "pass --clip DIR; or leave the CLIP score out with --no-clip"]),
-    (["--out", "missing/r"], ["missing", "does not exist"]),
+    (["--out", "{fitted}/r"], ["{fitted}/r", "{fitted} is a file, not a folder"]),
 ])
 def test_bad_options_are_one_line_and_write_nothing(tmp_path, fitted, capsys, monkeypatch, extra, words):
     monkeypatch.chdir(tmp_path)
+    extra, words = ([text.format(fitted=fitted) for text in texts] for texts in (extra, words))
     assert main(["eval", str(fitted), "--out", "r", *extra]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and all(w in err for w in words), err

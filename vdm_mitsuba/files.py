@@ -15,11 +15,22 @@ from .vdm import check_vdm
 
 
 def check_output_path(path) -> Path:
-    """``path`` as a Path whose folder exists; raises InputError otherwise."""
+    """``path`` as a Path whose folder exists or can be made (``atomic_path`` makes it); raises
+    InputError when a part of it is a file or the nearest folder that exists is not writable."""
     path = Path(path)
-    if not path.parent.is_dir():
-        raise InputError(f"{path}: output folder {path.parent} does not exist")
+    existing = next(p for p in path.parents if p.exists())
+    if not existing.is_dir():
+        raise InputError(f"{path}: {existing} is a file, not a folder")
+    folder = new_folder(path)
+    if folder is not None and not os.access(existing, os.W_OK):
+        raise InputError(f"{path}: cannot make the folder {folder} in {existing} (not writable)")
     return path
+
+
+def new_folder(path) -> Path | None:
+    """The outermost folder of output ``path`` that does not exist yet (writing makes it), or None."""
+    missing = [p for p in Path(path).parents if not p.exists()]
+    return missing[-1] if missing else None
 
 
 @contextlib.contextmanager
@@ -29,6 +40,7 @@ def atomic_path(path):
     A crash or Ctrl-C inside the block leaves neither a half-written file nor the temporary one.
     """
     path = check_output_path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     umask = os.umask(0)

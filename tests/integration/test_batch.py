@@ -220,13 +220,13 @@ def test_a_ray_address_with_no_cluster_is_one_line_within_30_s_and_starts_nothin
     assert "HOST:PORT" in capsys.readouterr().err
 
 
-def test_a_library_in_a_missing_folder_is_refused_before_any_brush(tmp_path, capsys):
+def test_a_library_in_a_folder_that_cannot_be_made_is_refused_before_any_brush(tmp_path, capsys):
     prompts = tmp_path / "p.txt"
     prompts.write_text("A goat horn\n")
     assert main(["batch", str(prompts), "--model", "nobody/none", "--out", str(tmp_path / "out"),
-                 "--library", str(tmp_path / "no_such" / "lib.blend")]) == 2
+                 "--library", str(prompts / "lib.blend")]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "no_such" in err and "does not exist" in err, err
+    assert len(err.splitlines()) == 1 and "p.txt is a file, not a folder" in err, err
     assert not (tmp_path / "out").exists()
 
 

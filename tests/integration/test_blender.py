@@ -274,7 +274,7 @@ def test_library_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, monk
     cases = [([str(tmp_path / "grey.exr")], out / "a.blend", [], "grey.exr: expected R, G and B channels"),
              ([str(tmp_path / "nan.exr")], out / "a.blend", [], "nan.exr: expected finite displacements"),
              ([str(tmp_path / "missing.exr")], out / "a.blend", [], "missing.exr: no such file"),
-             ([str(good)], tmp_path / "nowhere" / "a.blend", [], "output folder"),
+             ([str(good)], tmp_path / "good.exr" / "a.blend", [], "good.exr is a file, not a folder"),
              ([str(good)], out / "a.txt", [], "a.txt: expected a library file name ending in .blend"),
              ([str(good)], out / "a.blend", ["--catalog", "horns:big"], "--catalog 'horns:big': expected"),
              ([str(good), str(tmp_path / "." / "good.exr")], out / "a.blend", [], "good.exr: given twice")]

@@ -96,12 +96,22 @@ def test_zero_iterations(tmp_path, capsys, target):
     assert_refused(capsys, *run_fit(tmp_path, target, "--iterations", "0"), "iterations", "at least 1")
 
 
-def test_output_in_missing_folder(tmp_path, capsys, target):
-    code = main(["fit", str(target), "--out", str(tmp_path / "nowhere" / "b.exr"), "--resolution", "8",
-                 "--iterations", "1", "--quiet"])
+def test_output_folders_are_made_and_named_in_the_line(tmp_path, capsys):
+    """--out new/deeper/b.exr makes the folders, and the line naming the brush says so (a mistyped
+    folder is seen); a part of the path that is a file is refused, nothing written."""
+    sculpt = tmp_path / "sculpt.ply"
+    write_ply(sculpt, vdm_to_vertices(spike_vdm(16)), grid_faces(16))  # baked: no optimisation
+    out = tmp_path / "new" / "deeper" / "b.exr"
+    assert main(["fit", str(sculpt), "--out", str(out), "--resolution", "16", "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert out.is_file() and out.with_suffix(".toml").is_file()
+    assert f"wrote {out} and {out.with_suffix('.toml')} (made the folder {tmp_path / 'new'}); " in printed, printed
+    assert main(["fit", str(sculpt), "--out", str(out), "--resolution", "16", "--quiet"]) == 0
+    assert "made the folder" not in capsys.readouterr().out  # it is there now
+    code = main(["fit", str(sculpt), "--out", str(sculpt / "b.exr"), "--resolution", "16", "--quiet"])
     err = capsys.readouterr().err
-    assert code == 2 and "nowhere" in err and "does not exist" in err
-    assert not (tmp_path / "nowhere").exists()
+    assert code == 2 and err == f"vdm-mitsuba fit: error: {sculpt / 'b.exr'}: {sculpt} is a file, not a folder\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["new", "sculpt.ply"]
 
 
 def test_missing_target(tmp_path, capsys):
@@ -119,3 +129,4 @@ def test_good_run_writes_vdm_and_config(tmp_path, capsys, target):
     assert written["result"] == {"skipped_steps": 0, "threads": torch.get_num_threads()}  # the run's, recorded
     config = RunConfig.load(out.parent / "brush.toml")
     assert RunConfig.from_dict(tomllib.loads(config.to_toml({"skipped_steps": 3}))) == config
+

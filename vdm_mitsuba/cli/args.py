@@ -79,3 +79,9 @@ def number(text: str) -> float:
         return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def made_folder(folder) -> str:
+    """What the line naming an output adds when writing it made ``folder`` (vdm_mitsuba.files.new_folder,
+    asked before the command ran), so a mistyped folder is seen: '' when there was none to make."""
+    return "" if folder is None else f" (made the folder {folder})"

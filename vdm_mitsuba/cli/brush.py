@@ -6,9 +6,9 @@ from pathlib import Path
 
 from .. import axes
 from ..brush import Brush
-from ..files import check_output_path
+from ..files import check_output_path, new_folder
 from ..stamp import VIEWS
-from .args import integer, number
+from .args import integer, made_folder, number
 
 
 def _in_axes(parser):
@@ -96,11 +96,12 @@ def _read_brush(args) -> Brush:
 
 
 def run_export(args) -> int:
+    made = new_folder(args.out)
     result = _read_brush(args).export(args.out, args.resolution, args.half, args.axes, args.flip_x, args.flip_y,
                                       args.fade_width, args.ply, args.obj)
     written = [str(result["vdm"])] + [str(p) for p in result["meshes"]]
     print(f"wrote {', '.join(written)} ({result['resolution']}x{result['resolution']}, "
-          f"{'half' if args.half else 'float32'}, axes {args.axes})")
+          f"{'half' if args.half else 'float32'}, axes {args.axes}){made_folder(made)}")
     return 0
 
 
@@ -129,10 +130,11 @@ def run_blender_brush(args) -> int:
 def run_blender_library(args) -> int:
     from ..blender.library import write_library
 
+    made = new_folder(args.out)
     library = write_library(args.brushes, args.out, args.catalog, args.resolution, args.in_axes)
     done = [f"{what} {', '.join(map(repr, names))}" for what, names in (
         ("added", library.added), ("updated (from the same EXR)", library.updated)) if names]
-    print(f"wrote {library.path}: {'; '.join(done)}; {len(library.brushes)} in all; "
+    print(f"wrote {library.path}{made_folder(made)}: {'; '.join(done)}; {len(library.brushes)} in all; "
           f"in Blender add {library.path.parent.resolve()} in Preferences > File Paths > Asset Libraries")
     return 0
 

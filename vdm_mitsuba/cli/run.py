@@ -5,8 +5,9 @@ from pathlib import Path
 
 from ..api import SNAPSHOT_EVERY
 from ..config import run_options
+from ..files import new_folder
 from ..progress import ProgressBar
-from .args import flag_hints, integer, option_type
+from .args import flag_hints, integer, made_folder, option_type
 
 
 def add_run_settings(parser, command: str):
@@ -65,19 +66,19 @@ def _api_arguments(args, command: str) -> dict:
 def run_generate(args) -> int:
     from ..api import generate
 
-    progress = ProgressBar(not args.quiet)
+    made, progress = new_folder(args.out), ProgressBar(not args.quiet)
     try:
         generate(args.prompt, callback=progress, **_api_arguments(args, "generate"))
     finally:
         progress.close()
-    print(f"wrote {args.out} and {args.out.with_suffix('.toml')}")
+    print(f"wrote {args.out} and {args.out.with_suffix('.toml')}{made_folder(made)}")
     return 0
 
 
 def run_fit(args) -> int:
     from ..api import fit
 
-    progress = ProgressBar(not args.quiet)
+    made, progress = new_folder(args.out), ProgressBar(not args.quiet)
     try:
         brush = fit(args.target, callback=progress, **_api_arguments(args, "fit"))
     finally:
@@ -86,7 +87,8 @@ def run_fit(args) -> int:
     if info["frame"]:
         print(f"{args.target}: {flag_hints(info['frame'])}")
     stretch = "" if info["stretch"] is None else f"; the map's worst stretch {info['stretch']:.3g}x"
-    print(f"{flag_hints(info['note'])}{stretch}; wrote {args.out} and {args.out.with_suffix('.toml')}; "
+    print(f"{flag_hints(info['note'])}{stretch}; wrote {args.out} and {args.out.with_suffix('.toml')}"
+          f"{made_folder(made)}; "
           f"distance to the target over its displaced region: mean {distance['mean']:.4g}, "
           f"max {distance['max']:.4g} brush radii; "
           f"self-intersecting faces {100 * info['self_intersection']:.2f} %")

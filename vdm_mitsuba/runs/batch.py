@@ -218,7 +218,7 @@ def run_batch(entries: list[Entry], out, *, ray: str | None = None, library=None
 
         check_device(configs[pending[0]].render.device)
     with ray_session(ray) if pending and ray is not None else contextlib.nullcontext() as cluster:
-        folder.mkdir(exist_ok=True)
+        folder.mkdir(parents=True, exist_ok=True)
         results = results or Results(folder, entries)
         runs = [brush_folder(folder, entry, half, snapshot_every) for entry in entries]
 
