@@ -92,18 +92,83 @@ def test_the_surface_distance_of_empty_regions_is_zero_not_an_error():
     assert symmetric_surface_distance(plane, plane, none, none) == {"mean": 0.0, "max": 0.0, "count": 0}
 
 
-@pytest.mark.parametrize("name, text, why", [
-    ("junk.ply", "this is not a ply file\n", "expected a readable PLY mesh (Could not open PLY file)"),
-    ("cut.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\ngarbage\n",
-     "expected a readable PLY mesh (the reader failed)"),
-    ("short.obj", "v 0 0 0\nf 1 2 3\n", "a face uses vertex 3, but the file has 1 vertices"),
+def _binary_ply(counts: bytes, vertices: int = 4) -> bytes:
+    """A binary PLY of ``vertices`` vertices and 2 faces whose body after the vertices is ``counts``."""
+    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {vertices}\nproperty float x\n"
+              "property float y\nproperty float z\nelement face 2\nproperty list uchar int vertex_indices\n"
+              "end_header\n").encode()
+    return header + np.zeros((vertices, 3), "<f4").tobytes() + counts
+
+
+def _face(*corners) -> bytes:
+    return bytes([len(corners)]) + np.array(corners, "<i4").tobytes()
+
+
+ASCII = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n" \
+        "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n"
+OBJ = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\n"
+
+
+@pytest.mark.parametrize("name, data, why", [
+    ("junk.ply", b"this is not a ply file\n",
+     "expected a PLY file (it starts with 'ply' and has an 'end_header' line)"),
+    ("cut.ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n0.5\n",
+     "the file ends after 1 of its 3 vertex lines"),
+    ("words.ply", (ASCII + "3 0 one 2\n").encode(),
+     "face line 1 '3 0 one 2': expected vertex_indices as its header says"),
+    ("ascii_range.ply", (ASCII + "3 0 1 99999\n").encode(), "a face uses vertex 99999, but the file has 3 vertices "
+                                                              "(numbered from 0)"),
+    # each of these made VTK's PLY reader stop the process (a segmentation fault)
+    ("cut_vertices.ply", _binary_ply(b"", vertices=100)[:-600], "the file ends inside its 100 vertex records (cut "
+                                                                 "short, or a list longer than its data)"),
+    ("long_list.ply", _binary_ply(bytes([255]) + bytes(12) + _face(0, 1, 2)),
+     "the file ends inside its 2 face records (cut short, or a list longer than its data)"),
+    ("cut_faces.ply", _binary_ply(_face(0, 1, 2)), "the file ends inside its 2 face records (cut short, or a list "
+                                                    "longer than its data)"),
+    ("range.ply", _binary_ply(_face(0, 1, 99999) + _face(0, -5, 2)), "a face uses vertex -5, but the file has 4 "
+                                                                      "vertices (numbered from 0)"),
+    ("short.obj", b"v 0 0 0\nf 1 2 3\n", "line 2: a face uses vertex 2, but the file has 1 (v lines, numbered from 1)"),
+    # VTK's OBJ reader writes past its arrays on these (malloc(): invalid size): a v line lost to corruption
+    ("lost_line.obj", (OBJ + "+\xb8Vv 1 1 0\nf 1 2 3\nf 2 4 3\n").encode("latin-1"),
+     "line 7: a face uses vertex 4, but the file has 3 (v lines, numbered from 1)"),
+    ("uv.obj", (OBJ + "f 1/1 2/5 3/1\n").encode(), "line 5: a face uses texture coordinate 5, but the file has 1 "
+                                                    "(vt lines, numbered from 1)"),
+    ("normal.obj", (OBJ + "f 1//1 2//1 3//1\n").encode(), "line 5: a face uses normal 1, but the file has 0 (vn lines, "
+                                                            "numbered from 1)"),
+    ("relative.obj", (OBJ + "f 1 2 -1\n").encode(), "line 5: a face uses vertex -1, but the file has 3 (v lines, "
+                                                      "numbered from 1)"),
+    ("corner.obj", (OBJ + "f 1 2 x3\n").encode(),
+     "line 5: face corner 'x3': expected v, v/vt, v//vn or v/vt/vn numbers"),
 ])
-def test_a_bad_mesh_file_is_one_line_and_vtk_prints_nothing(tmp_path, capfd, caplog, name, text, why):
-    """VTK's own reports (a log line, a dump of the failed request) stay out of the terminal."""
+def test_a_bad_mesh_file_is_one_line_and_vtk_prints_nothing(tmp_path, capfd, caplog, name, data, why):
+    """VTK's own reports (a log line, a dump of the failed request) stay out of the terminal, and
+    nothing the readers would crash on reaches them."""
     from vdm_mitsuba.errors import InputError
 
-    (tmp_path / name).write_text(text)
+    (tmp_path / name).write_bytes(data)
     with pytest.raises(InputError) as raised:
         read_mesh(tmp_path / name)
     assert str(raised.value) == f"{tmp_path / name}: {why}"
     assert capfd.readouterr() == ("", "") and caplog.records == []  # pyvista logs VTK's errors
+
+
+@pytest.mark.parametrize("binary", [True, False])
+def test_ply_files_read_as_vtk_reads_them(tmp_path, binary):
+    """vdm_mitsuba.ply against VTK's own PLY reader (the oracle on valid files): triangles, quads
+    and a mix of both, with UVs, each vertex, polygon and UV the same."""
+    import pyvista as pv
+
+    from vdm_mitsuba.meshes import ply_polydata
+    from vdm_mitsuba.ply import read_ply
+
+    quads = pv.Plane(i_resolution=6, j_resolution=4)
+    meshes = {"triangles": quads.triangulate(), "quads": quads,
+              "mixed": quads.triangulate().merge(pv.Plane(center=(3, 0, 0), i_resolution=3, j_resolution=2))}
+    for name, mesh in meshes.items():
+        mesh.points[:, 2] = np.sin(mesh.points[:, 0] * 3)  # not flat, so no axis is constant
+        mesh.active_texture_coordinates = mesh.points[:, :2] / 4 + 0.5
+        mesh.save(str(tmp_path / f"{name}.ply"), binary=binary)
+        ours, theirs = ply_polydata(read_ply(tmp_path / f"{name}.ply")), pv.read(str(tmp_path / f"{name}.ply"))
+        assert np.array_equal(ours.points, theirs.points) and np.array_equal(ours.faces, theirs.faces), name
+        assert np.array_equal(ours.active_texture_coordinates, theirs.active_texture_coordinates), name
+        assert theirs.active_texture_coordinates is not None and theirs.n_cells > 0

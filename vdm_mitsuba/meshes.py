@@ -5,7 +5,9 @@ from typing import NamedTuple
 import numpy as np
 
 from .errors import InputError
-from .files import atomic_path
+from .files import atomic_path, read_vtk
+from .obj import check_obj
+from .ply import PlyMesh, read_ply
 
 MESH_SUFFIXES = (".ply", ".obj")
 
@@ -36,7 +38,8 @@ def read_mesh_file(path) -> MeshFile:
 
     OBJ ``vt`` (with ``f v/vt``) and PLY vertex properties ``s t``, ``u v`` or ``texture_u
     texture_v`` are read; VTK's OBJ reader duplicates a vertex whose corners carry different
-    ``vt`` or ``vn``.
+    ``vt`` or ``vn``. PLY is read by vdm_mitsuba.ply, OBJ checked by vdm_mitsuba.obj before VTK
+    reads it: a broken file is one InputError, never a crash or VTK's log.
     """
     import pyvista as pv
 
@@ -45,19 +48,11 @@ def read_mesh_file(path) -> MeshFile:
         raise InputError(f"{path}: expected a mesh file ending in {' or '.join(MESH_SUFFIXES)}")
     if not path.is_file():
         raise InputError(f"{path}: no such file")
-    # pv.read, with VTK's reports on a bad file (a log line, a multi-line dump of the request)
-    # kept to be said in one line
-    with pv.vtk_verbosity("off"), pv.VtkErrorCatcher(send_to_logging=False) as caught:
-        reader = pv.get_reader(str(path))
-        failure = pv.Observer(log=False)
-        failure.observe(reader.reader)
-        try:
-            mesh = reader.read()
-        except Exception as err:  # VTK's readers raise assorted errors on malformed files
-            raise InputError(f"{path}: expected a readable {path.suffix[1:].upper()} mesh ({err})") from None
-    if (failure.has_event_occurred() or caught.events) and mesh.n_points == 0:
-        why = caught.events[0].alert if caught.events else "the reader failed"
-        raise InputError(f"{path}: expected a readable {path.suffix[1:].upper()} mesh ({why})")
+    if path.suffix.lower() == ".ply":
+        mesh = ply_polydata(read_ply(path))
+    else:
+        check_obj(path)
+        mesh = read_vtk(path, "OBJ mesh")
     if not isinstance(mesh, pv.PolyData):
         mesh = mesh.extract_surface()
     edges = polygon_edges(mesh)
@@ -69,15 +64,27 @@ def read_mesh_file(path) -> MeshFile:
     if not np.isfinite(vertices).all():
         raise InputError(f"{path}: expected finite vertex positions, found NaN or Inf")
     faces = mesh.faces.reshape(-1, 4)[:, 1:]
-    if faces.max() >= len(vertices):  # VTK's OBJ reader keeps a face's corners past the vertex list
-        raise InputError(f"{path}: a face uses vertex {faces.max() + 1}, but the file has {len(vertices)} "
-                         f"vertices")
     uvs = mesh.active_texture_coordinates
     if uvs is not None:
         uvs = np.asarray(uvs, np.float32)
         if not np.isfinite(uvs).all():
             raise InputError(f"{path}: expected finite texture coordinates, found NaN or Inf")
     return MeshFile(vertices, faces.astype(np.uint32), uvs, edges)
+
+
+def ply_polydata(ply: PlyMesh):
+    """The pyvista PolyData of a checked PLY mesh (vdm_mitsuba.ply), its polygons as the file has them."""
+    import pyvista as pv
+
+    count_at = np.cumsum(ply.sizes) - ply.sizes + np.arange(len(ply.sizes))  # each polygon's size, then its corners
+    cells = np.empty(len(ply.corners) + len(ply.sizes), np.int64)
+    corner = np.ones(len(cells), bool)
+    corner[count_at] = False
+    cells[count_at], cells[corner] = ply.sizes, ply.corners
+    mesh = pv.PolyData(ply.vertices, cells if len(cells) else None)
+    if ply.uvs is not None:
+        mesh.active_texture_coordinates = ply.uvs
+    return mesh
 
 
 def polygon_edges(mesh) -> np.ndarray:

@@ -130,3 +130,52 @@ def test_good_run_writes_vdm_and_config(tmp_path, capsys, target):
     config = RunConfig.load(out.parent / "brush.toml")
     assert RunConfig.from_dict(tomllib.loads(config.to_toml({"skipped_steps": 3}))) == config
 
+
+def _cut(path, keep: float = 0.5):
+    """``path`` cut to ``keep`` of its bytes, as a download or a copy stopped part-way leaves it."""
+    data = path.read_bytes()
+    path.write_bytes(data[:int(len(data) * keep)])
+    return path
+
+
+def _bad_files(tmp_path) -> dict:
+    """An unreadable file of each kind a command reads: {name: (path, the reason said)}."""
+    from vdm_mitsuba.files import write_png
+
+    text = {name: tmp_path / name for name in ("text.exr", "text.png", "text.toml")}
+    for path in text.values():
+        path.write_text("[[ not what its name says\n")
+    write_exr(tmp_path / "cut.exr", spike_vdm(64))
+    write_png(tmp_path / "cut.png", np.random.default_rng(0).random((64, 64, 3)))
+    write_ply(tmp_path / "cut.ply", vdm_to_vertices(spike_vdm(16)), grid_faces(16))
+    (tmp_path / "lost.obj").write_text("v 0 0 0\nv 1 0 0\n+v 0 1 0\nf 1 2 3\n")  # a v line lost to corruption
+    return {"text.exr": (text["text.exr"], "expected an OpenEXR image"),
+            "cut.exr": (_cut(tmp_path / "cut.exr"), "expected an OpenEXR image"),
+            "text.png": (text["text.png"], "expected a readable PNG image (no PNG signature)"),
+            "cut.png": (_cut(tmp_path / "cut.png"), "expected a readable PNG image (its IDAT chunk runs past the end"),
+            "cut.ply": (_cut(tmp_path / "cut.ply"), "the file ends inside its 256 vertex records"),
+            "lost.obj": (tmp_path / "lost.obj", "line 4: a face uses vertex 3, but the file has 2 (v lines"),
+            "text.toml": (text["text.toml"], "expected a readable TOML run config")}
+
+
+@pytest.mark.parametrize("command, bad", [
+    (["fit", "{bad}"], "text.exr"), (["fit", "{bad}"], "cut.exr"),
+    (["fit", "{target}", "--mask", "{bad}"], "text.png"),
+    (["generate", "a horn", "--init", "{bad}"], "text.png"), (["generate", "a horn", "--mask", "{bad}"], "cut.png"),
+    (["fit", "{bad}"], "cut.ply"), (["fit", "{bad}"], "lost.obj"),
+    (["fit", "{target}", "--config", "{bad}"], "text.toml"),
+])
+def test_every_unreadable_input_file_is_one_line_and_nothing_else(tmp_path, capfd, target, command, bad):
+    """Text named as an image, files cut short, a mesh with a line lost: one line naming the file,
+    nothing from the readers' own logs (VTK's dump of its request, OpenEXR's and libpng's notes)
+    on stdout or stderr; the cut PNG, PLY and the OBJ used to stop the process (a segmentation
+    fault, malloc(): invalid size)."""
+    path, why = _bad_files(tmp_path)[bad]
+    out = tmp_path / "out" / "b.exr"
+    argv = [word.format(bad=path, target=target) for word in command] + ["--out", str(out), "--resolution", "8"]
+    capfd.readouterr()
+    assert main(argv) == 2
+    printed, err = capfd.readouterr()
+    assert printed == "" and err.startswith(f"vdm-mitsuba {command[0]}: error: {path}: {why}"), err
+    assert err.count("\n") == 1, err
+    assert not out.parent.exists()
