@@ -5,13 +5,15 @@ temporary folder by the test. It installs the extension zip with Blender's own i
 uses the add-on as a script would: each operator with ``wait=True``, the background path driven
 by calling the add-on's timer function (the bpy module runs no event loop, SPEC section 6).
 SPEC names ``zip``, ``out`` (a folder), ``model`` (the tiny model), ``plane`` (``vertices`` /
-``faces`` .npy and ``dabs``), ``imports`` (EXRs), ``missing`` (an executable that does not exist)
-and ``flagged`` (a broken EXR in a folder named like flags).
+``faces`` .npy and ``dabs``), ``imports`` (EXRs), ``changed`` (an EXR copied over the first import
+before it is imported again), ``missing`` (an executable that does not exist) and ``flagged`` (a
+broken EXR in a folder named like flags).
 It writes one JSON report to OUT/report.json, and ends as Blender quits; run again with
 ``--restarted`` it is the next Blender session on the same folders, and writes OUT/restarted.json.
 """
 import importlib
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -233,7 +235,30 @@ def main(spec_path):
                                               - blender_dab.image_pixels(mine)[0]).max())
     report["library"]["image_differences"] = differences
 
-    # 7. the background path: driven to its end; and cancelled part-way (through its stop file),
+    # 7. no brush replaces another: the same object sculpted, brushed, sculpted anew and brushed
+    # again gives two brushes; the same EXR imported again (changed on disk) updates its own brush
+    twice = report["twice"] = {}
+    obj = grid("Twice", 32)
+    twice[0] = attempt(ops.brush_from_sculpt, resolution=128, wait=True)
+    bpy.ops.object.mode_set(mode="OBJECT")  # the sculpt changed: its bump twice as tall
+    co = np.empty(len(obj.data.vertices) * 3, np.float32)
+    obj.data.vertices.foreach_get("co", co)
+    co[2::3] *= 2
+    obj.data.vertices.foreach_set("co", co)
+    obj.data.update()
+    twice[1] = attempt(ops.brush_from_sculpt, resolution=128, wait=True)
+    for k in (0, 1):
+        (name,) = twice[k]["new_brushes"]
+        info = twice[k]["brush"] = brush_report(name)
+        arrays[f"twice_{k}"] = info.pop("pixels")
+    shutil.copy(spec["changed"], imports[0])
+    again = report["import_again"] = attempt(ops.import_vdm, directory=str(imports[0].parent),
+                                             files=[{"name": imports[0].name}], in_axes="text2vdm", wait=True)
+    again["brush"] = brush_report(imports[0].stem)
+    arrays["import_again"] = again["brush"].pop("pixels")
+    again["named"] = sorted(b.name for b in bpy.data.brushes if b.library is None and b.name.startswith("bump"))
+
+    # 8. the background path: driven to its end; and cancelled part-way (through its stop file),
     # resumed, and still running when Blender quits
     long = dict(TINY, iterations=20, snapshot_every=5)
     background = report["background"] = attempt(ops.brush_from_text, prompt="A dragon scale surface",
@@ -259,7 +284,7 @@ def main(spec_path):
     drive(operators, run, stop_at=11)
     report["quit"] = {"folder": run.folder.name, "iteration": run.iteration, "state": run.state}
 
-    # 8. a run stopped between its commands (two imports, cancelled during the first), cleared next session
+    # 9. a run stopped between its commands (two imports, cancelled during the first), cleared next session
     between = report["between"] = attempt(ops.import_vdm, directory=str(imports[0].parent),
                                           files=[{"name": p.name} for p in imports], in_axes="blender")
     stopped = operators.latest()

@@ -97,12 +97,22 @@ def test_zero_iterations(tmp_path, capsys, target):
     assert_refused(capsys, *run_fit(tmp_path, target, "--iterations", "0"), "iterations", "at least 1")
 
 
-def test_output_in_missing_folder(tmp_path, capsys, target):
-    code = main(["fit", str(target), "--out", str(tmp_path / "nowhere" / "b.exr"), "--resolution", "8",
-                 "--iterations", "1", "--quiet"])
+def test_output_folders_are_made_and_named_in_the_line(tmp_path, capsys):
+    """--out new/deeper/b.exr makes the folders, and the line naming the brush says so (a mistyped
+    folder is seen); a part of the path that is a file is refused, nothing written."""
+    sculpt = tmp_path / "sculpt.ply"
+    write_ply(sculpt, vdm_to_vertices(spike_vdm(16)), grid_faces(16))  # baked: no optimisation
+    out = tmp_path / "new" / "deeper" / "b.exr"
+    assert main(["fit", str(sculpt), "--out", str(out), "--resolution", "16", "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert out.is_file() and out.with_suffix(".toml").is_file()
+    assert f"wrote {out} and {out.with_suffix('.toml')} (made the folder {tmp_path / 'new'}); " in printed, printed
+    assert main(["fit", str(sculpt), "--out", str(out), "--resolution", "16", "--quiet"]) == 0
+    assert "made the folder" not in capsys.readouterr().out  # it is there now
+    code = main(["fit", str(sculpt), "--out", str(sculpt / "b.exr"), "--resolution", "16", "--quiet"])
     err = capsys.readouterr().err
-    assert code == 2 and "nowhere" in err and "does not exist" in err
-    assert not (tmp_path / "nowhere").exists()
+    assert code == 2 and err == f"vdm-mitsuba fit: error: {sculpt / 'b.exr'}: {sculpt} is a file, not a folder\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["new", "sculpt.ply"]
 
 
 def test_missing_target(tmp_path, capsys):
@@ -160,3 +170,51 @@ def test_a_path_that_reads_like_flags_reaches_the_message_as_it_is(tmp_path, cap
     assert str(raised.value).startswith(f"{broken}: expected an OpenEXR image")
     code, _ = run_fit(tmp_path, broken)
     assert code == 2 and capsys.readouterr().err == f"vdm-mitsuba fit: error: {raised.value}\n"
+def _cut(path, keep: float = 0.5):
+    """``path`` cut to ``keep`` of its bytes, as a download or a copy stopped part-way leaves it."""
+    data = path.read_bytes()
+    path.write_bytes(data[:int(len(data) * keep)])
+    return path
+
+
+def _bad_files(tmp_path) -> dict:
+    """An unreadable file of each kind a command reads: {name: (path, the reason said)}."""
+    from vdm_mitsuba.files import write_png
+
+    text = {name: tmp_path / name for name in ("text.exr", "text.png", "text.toml")}
+    for path in text.values():
+        path.write_text("[[ not what its name says\n")
+    write_exr(tmp_path / "cut.exr", spike_vdm(64))
+    write_png(tmp_path / "cut.png", np.random.default_rng(0).random((64, 64, 3)))
+    write_ply(tmp_path / "cut.ply", vdm_to_vertices(spike_vdm(16)), grid_faces(16))
+    (tmp_path / "lost.obj").write_text("v 0 0 0\nv 1 0 0\n+v 0 1 0\nf 1 2 3\n")  # a v line lost to corruption
+    return {"text.exr": (text["text.exr"], "expected an OpenEXR image"),
+            "cut.exr": (_cut(tmp_path / "cut.exr"), "expected an OpenEXR image"),
+            "text.png": (text["text.png"], "expected a readable PNG image (no PNG signature)"),
+            "cut.png": (_cut(tmp_path / "cut.png"), "expected a readable PNG image (its IDAT chunk runs past the end"),
+            "cut.ply": (_cut(tmp_path / "cut.ply"), "the file ends inside its 256 vertex records"),
+            "lost.obj": (tmp_path / "lost.obj", "line 4: a face uses vertex 3, but the file has 2 (v lines"),
+            "text.toml": (text["text.toml"], "expected a readable TOML run config")}
+
+
+@pytest.mark.parametrize("command, bad", [
+    (["fit", "{bad}"], "text.exr"), (["fit", "{bad}"], "cut.exr"),
+    (["fit", "{target}", "--mask", "{bad}"], "text.png"),
+    (["generate", "a horn", "--init", "{bad}"], "text.png"), (["generate", "a horn", "--mask", "{bad}"], "cut.png"),
+    (["fit", "{bad}"], "cut.ply"), (["fit", "{bad}"], "lost.obj"),
+    (["fit", "{target}", "--config", "{bad}"], "text.toml"),
+])
+def test_every_unreadable_input_file_is_one_line_and_nothing_else(tmp_path, capfd, target, command, bad):
+    """Text named as an image, files cut short, a mesh with a line lost: one line naming the file,
+    nothing from the readers' own logs (VTK's dump of its request, OpenEXR's and libpng's notes)
+    on stdout or stderr; the cut PNG, PLY and the OBJ used to stop the process (a segmentation
+    fault, malloc(): invalid size)."""
+    path, why = _bad_files(tmp_path)[bad]
+    out = tmp_path / "out" / "b.exr"
+    argv = [word.format(bad=path, target=target) for word in command] + ["--out", str(out), "--resolution", "8"]
+    capfd.readouterr()
+    assert main(argv) == 2
+    printed, err = capfd.readouterr()
+    assert printed == "" and err.startswith(f"vdm-mitsuba {command[0]}: error: {path}: {why}"), err
+    assert err.count("\n") == 1, err
+    assert not out.parent.exists()
