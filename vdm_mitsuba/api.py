@@ -12,7 +12,6 @@ defaults and checks (vdm_mitsuba.config.run_options). Bad input raises ``InputEr
 raises ``Interrupted``. Nothing here prints or exits: the CLI does.
 """
 import inspect
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,50 +21,18 @@ from .brush import Brush
 from .config import (
     SNAPSHOT_EVERY,
     RunConfig,
-    check_device_precision,
     read_toml,
     recorded_threads,
     resolve_config,
     run_options,
 )
 from .errors import InputError
-from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES
+from .fitting.run import fit_from_config, pick_from_config, save_pick
+from .generating import Guide, generate_from_config, load_guide
 from .runs.checks import check_run, check_target
-from .runs.folder import Callback, RunFolder, run_job, run_threads, torch_threads
+from .runs.folder import Callback, RunFolder
 from .runs.recorded import recorded_run
-from .wording import Words, bare, hint
-
-
-@dataclass(frozen=True)
-class Guide:
-    """A diffusion model loaded once, to guide any number of ``generate`` runs.
-
-    Its modules are frozen (eval mode, no gradients of their own), so a run leaves nothing in
-    them: the same arguments give the same brush whatever ran before.
-    """
-
-    components: object  # vdm_mitsuba.guidance.DiffusionComponents
-    model: str
-    device: str = "cpu"
-    precision: str = "fp32"
-    guidance: str = "se-sds"
-
-
-def load_guide(model: str = DEFAULT_MODEL, *, device: str = "cpu", precision: str = "fp32",
-               guidance: str = "se-sds") -> Guide:
-    """Loads ``model`` (a hub id in the local cache, or a diffusers folder) for ``generate``.
-
-    device: 'cpu' or 'cuda'.  precision: one of PRECISIONS for the UNet and VAE.
-    guidance: the default guidance of runs with this guide (se-sds, sds or csd).
-    """
-    check_device_precision(device, precision)
-    if guidance not in GUIDANCE_NAMES:
-        raise InputError.bad_value("guidance", guidance, f"one of {', '.join(GUIDANCE_NAMES)}")
-    check_device(device)
-    from .guidance import load_components, model_dtype  # diffusers: once the device is known to run
-
-    components = load_components(str(model), device, model_dtype(precision))
-    return Guide(components, str(model), device, precision, guidance)
+from .wording import Words, hint
 
 
 def cached_guide(config: RunConfig, cache: dict) -> Guide:
@@ -136,30 +103,6 @@ def _read_once(config) -> tuple:
     return config, None
 
 
-def generate_from_config(config: RunConfig, outputs: RunFolder, guide: Guide | None = None,
-                         callback: Callback | None = None, threads: int | None = None) -> Brush:
-    """``generate`` for a resolved config (vdm_mitsuba.runs.recorded calls this), under torch's
-    ``threads`` (``jobs.run_threads``: a resumed checkpoint's, else these, else torch's now)."""
-    with torch_threads(run_threads(outputs, threads)):
-        return _generate(config, outputs, guide, callback)
-
-
-def _generate(config: RunConfig, outputs: RunFolder, guide: Guide | None, callback: Callback | None) -> Brush:
-    from .guidance import make_guidance
-
-    g, device = config.guidance, config.render.device
-    own = guide is None
-    if own:
-        guide = load_guide(g.model, device=device, precision=g.precision, guidance=g.name)
-    elif (guide.model, guide.device, guide.precision) != (g.model, device, g.precision):
-        raise InputError(f"the guide ({guide.model}, {guide.device}, {guide.precision}) does not match the config "
-                         f"({g.model}, {device}, {g.precision})")
-    loss = make_guidance(g.name, guide.components, g.prompt, g.cfg_scale, g.use_template, g.negative_prompt)
-    if own:  # the loss keeps the UNet and VAE; a guide of this run alone lets the text encoder (1.4 GB) go
-        del guide
-    return run_job(config, loss, outputs, callback)
-
-
 def fit(target, *, config=None, out=None, half: bool = False, snapshot_every: int = SNAPSHOT_EVERY["fit"],
         checkpoint=None, resume: bool = False, callback: Callback | None = None, **options) -> Brush:
     """A brush that reproduces ``target`` by matching its normal maps and surface.
@@ -195,53 +138,6 @@ def _write_target(out: Path, target) -> Path:
     if isinstance(target, np.ndarray):
         return write_exr(out.with_suffix(".target.exr"), target)
     return write_ply(out.with_suffix(".target.ply"), *target)
-
-
-def fit_from_config(config: RunConfig, outputs: RunFolder, callback: Callback | None = None,
-                    target=None, threads: int | None = None) -> Brush:
-    """``fit`` for a resolved config; ``target`` (a vdm_mitsuba.fitting.targets.Target) given in memory,
-    else read from config.fit.target.
-
-    A mesh is read into brush space from its boundary ring (``fit.mesh_frame``, ``fit.up_axis``),
-    then baked exactly from its UVs, or through a computed map of a sculpted plane, or else
-    optimised (``fit.method``, vdm_mitsuba.fitting.routes.choose_route); the brush's config records the
-    route and up axis taken and ``brush.info`` holds ``method``, ``note`` (which route and why),
-    ``frame`` (how a mesh's frame was read, one line), ``stretch`` (a bake's worst stretch),
-    ``distance`` (mean, max; brush radii) and ``self_intersection`` (fraction of faces).
-    ``threads`` as for ``generate_from_config``.
-    """
-    with torch_threads(run_threads(outputs, threads)):
-        return _fit(config, outputs, callback, target)
-
-
-def _fit(config: RunConfig, outputs: RunFolder, callback: Callback | None, target) -> Brush:
-    from .fitting.match import FitLoss
-    from .fitting.routes import choose_route
-    from .fitting.targets import displaced_pixels, load_target
-    from .grid import grid_faces, vdm_to_vertices
-    from .meshes import symmetric_surface_distance
-    from .metrics import self_intersection_ratio
-
-    check_device(config.render.device)
-    target = load_target(config.fit.target, config.fit) if target is None else target
-    config, baked, note, stretch = choose_route(config, target)
-    if baked is not None:
-        if outputs.resume:
-            raise InputError(Words(bare("resume"), f": {config.fit.target} is baked exactly, which leaves nothing "
-                                   "to resume"))
-        brush = Brush(baked, config, info={"iteration": 0})
-        if outputs.vdm is not None:
-            brush.save(outputs.vdm, half=outputs.half)
-    else:
-        loss = FitLoss((target.vertices, target.faces), config.fit, config.render, config.grid.resolution ** 2)
-        brush = run_job(config, loss, outputs, callback)
-    vertices, faces = vdm_to_vertices(brush.vdm), grid_faces(config.grid.resolution)
-    brush.info.update(method=config.fit.method, note=note, frame=None if target.frame is None else target.frame.line,
-                      stretch=stretch,
-                      distance=symmetric_surface_distance((vertices, faces), (target.vertices, target.faces),
-                                                          displaced_pixels(brush.vdm), target.displaced),
-                      self_intersection=self_intersection_ratio(vertices, faces))
-    return brush
 
 
 def pick(mesh=None, *, config=None, out=None, half: bool = False, **options) -> Brush:
@@ -307,7 +203,7 @@ def pick(mesh=None, *, config=None, out=None, half: bool = False, **options) -> 
                 np.save(tmp, inputs.faces)
             written["faces"] = str(outputs.vdm.with_suffix(".faces.npy"))
         brush.config = replace(brush.config, pick=replace(brush.config.pick, **written))
-        _save_pick(brush, outputs)
+        save_pick(brush, outputs)
     return brush
 
 
@@ -318,38 +214,6 @@ def _numbers(value, count: int):
     except (TypeError, ValueError):
         return value
     return tuple(float(c) for c in numbers) if numbers.size == count else value
-
-
-def pick_from_config(config: RunConfig, outputs: RunFolder, inputs=None) -> Brush:
-    """``pick`` for a resolved config, its inputs as ``check_run('pick', config)`` read them (None: read
-    now); writes outputs.vdm, its TOML and preview when it names one. The brush's config records
-    the view and up axis used ('auto' resolved), so its TOML repeats the pick bit for bit."""
-    from dataclasses import replace
-
-    from .fitting.pick import pick_brush, read_inputs
-
-    inputs = read_inputs(config.pick) if inputs is None else inputs
-    picked = pick_brush(inputs, config.pick)
-    config = replace(config, pick=replace(config.pick, view=picked.view, up_axis=picked.up_axis))
-    brush = Brush(picked.vdm, config, info={"iteration": 0, "frame": picked.line, "axes": picked.frame,
-                                            "view": picked.view, "host": picked.host, "sag": picked.sag,
-                                            "stretch": picked.stretch, "distance": picked.distance})
-    if outputs.vdm is not None:
-        _save_pick(brush, outputs)
-    return brush
-
-
-PICK_PREVIEW = 256  # VDM pixels the preview renders at most: a 512 px grid's 12 views take 4x as long
-
-
-def _save_pick(brush: Brush, outputs: RunFolder) -> None:
-    """The brush, its TOML and its preview; the preview rendered first, so a failure writes nothing."""
-    from .files import write_png
-    from .vdm import resample
-
-    sheet = Brush(resample(brush.vdm, min(brush.resolution, PICK_PREVIEW))).preview()
-    brush.save(outputs.vdm, half=outputs.half)
-    write_png(outputs.preview, sheet)
 
 
 def _with_options(function, command: str):

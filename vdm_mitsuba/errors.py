@@ -134,24 +134,20 @@ def speaking(name: Namer | None):
 
 
 def exit_status(name: str, work: Callable[[], int], to_continue: str, after_ctrl_c: str, parser=None,
-                error_file: Path | None = None) -> int:
+                refused: Callable[[InputError], object] | None = None) -> int:
     """Runs ``work`` and returns its status; a bad input (2) or a stop (130) is reported on stderr
     as one line starting with ``name``. ``to_continue`` says how to go on after a saved stop,
     ``after_ctrl_c`` what is left after an immediate one; ``parser`` (argparse) names the flags
-    in errors and notes (``flag_names``); ``error_file`` also gets a bad input's fields as JSON."""
+    in errors and notes (``flag_names``); ``refused`` is also given a bad input (the CLI writes its
+    fields for --error-json)."""
     names = None if parser is None else flag_names(parser)
     try:
         with speaking(names):
             return work()
     except InputError as err:
         print(f"{name}: error: {err if names is None else err.worded(names)}", file=sys.stderr)
-        if error_file is not None:
-            import json
-
-            from .files import atomic_path
-
-            with atomic_path(error_file) as tmp:
-                tmp.write_text(json.dumps(err.fields()))
+        if refused is not None:
+            refused(err)
         return 2
     except Interrupted as stop:
         print(f"{name}: {stop}; {to_continue}", file=sys.stderr)

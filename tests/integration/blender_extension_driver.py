@@ -143,7 +143,7 @@ def main(spec_path):
         bpy.data.objects.remove(obj)
     report["install"] = sorted(bpy.ops.extensions.package_install_files(filepath=spec["zip"], repo="user_default",
                                                                         enable_on_install=True))
-    operators = importlib.import_module(ADDON + ".operators")
+    operators, weights = (importlib.import_module(f"{ADDON}.{name}") for name in ("operators", "weights"))
     preferences = bpy.context.preferences.addons[ADDON].preferences
     report["executable"] = preferences.executable
     report["panel"] = hasattr(bpy.types, "VDM_MITSUBA_PT_panel")
@@ -180,7 +180,7 @@ def main(spec_path):
     bpy.context.scene.vdm_mitsuba.prompt = "A horn++ of a deer"  # its update starts prompt-weights
     other = bpy.data.scenes.new("other")
     other.vdm_mitsuba.prompt = "A (horn"
-    while operators.poll_weights() is not None:
+    while weights.poll_weights() is not None:
         time.sleep(0.2)
     report["weights"] = {"good": settings.weights, "bad": other.vdm_mitsuba.weights}
     bpy.data.scenes.remove(other)

@@ -55,7 +55,18 @@ def main(argv=None) -> int:
     to_continue = ("rerun the same command to continue (finished brushes are kept)" if args.command == "batch"
                    else "rerun the same command with --resume to continue")
     return exit_status(f"vdm-mitsuba {args.command}", lambda: COMMANDS[args.command](args), to_continue,
-                       "no output was written", command_parsers(parser)[args.command], args.error_json)
+                       "no output was written", command_parsers(parser)[args.command],
+                       None if args.error_json is None else lambda err: write_fields(args.error_json, err))
+
+
+def write_fields(path: Path, err) -> None:
+    """``err``'s fields as JSON at ``path`` (--error-json), atomically."""
+    import json
+
+    from ..files import atomic_path
+
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(err.fields()))
 
 
 if __name__ == "__main__":

@@ -29,7 +29,8 @@ def recorded_run(command: str, config: RunConfig, folder: RunFolder, guide=None,
     target given in memory (a vdm_mitsuba.fitting.targets.Target), else read from the config;
     ``preview``: write OUT.png when done. A folder without an EXR keeps no status. Returns the
     brush; for a fit, the status's message says how far it lies from the target."""
-    from ..api import fit_from_config, generate_from_config
+    from ..fitting.run import fit_from_config
+    from ..generating import generate_from_config
     from .checks import check_run
 
     read = check_run(command, config)  # fit's target, read once

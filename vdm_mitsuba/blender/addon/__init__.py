@@ -11,7 +11,7 @@ continues them. Built by ``vdm-mitsuba blender-extension``.
 """
 import bpy
 
-from . import operators, panel, settings
+from . import operators, panel, settings, weights
 
 CLASSES = settings.CLASSES + operators.CLASSES + panel.CLASSES
 
@@ -26,7 +26,7 @@ def register():
 def unregister():
     for run in operators.RUNS:
         run.cancel()  # each keeps its checkpoint; the next session lists it, to Resume or Clear
-    for timer in (operators.poll_runs, operators.poll_weights):
+    for timer in (operators.poll_runs, weights.poll_weights):
         if bpy.app.timers.is_registered(timer):
             bpy.app.timers.unregister(timer)
     del bpy.types.Scene.vdm_mitsuba

@@ -3,35 +3,22 @@ of the CLI (runs.py); ``wait=True`` polls that same run to its end before return
 and tests. Every failure is one line in Blender's report and leaves no brush and no run folder.
 The runs of earlier sessions are found again in the runs folder (``known_runs``): Cancel,
 Resume and Clear act on them as on this session's."""
-import json
 import shutil
 import time
 import tomllib
-from datetime import datetime
 from pathlib import Path
 
 import bpy
 from bpy.props import BoolProperty, CollectionProperty, EnumProperty, StringProperty
 
 from . import scene, selection, settings
+from .folders import labels, new_folder, preferences, runs_folder
 from .naming import brush_name, prompt_of, slug, tool_resolution
 from .runs import DONE, INTERRUPTED, RUNNING, Run, load_runs
 from .scene import UserError
 
 RUNS = []  # every run of the runs folder, this session's and earlier ones, oldest first
 LOADED = []  # the runs folder RUNS were read from
-
-
-def preferences():
-    return bpy.context.preferences.addons[__package__].preferences
-
-
-def runs_folder() -> Path:
-    chosen = preferences().runs_folder
-    folder = Path(bpy.path.abspath(chosen)) if chosen else Path(bpy.utils.extension_path_user(__package__, path="runs",
-                                                                                              create=True))
-    folder.mkdir(parents=True, exist_ok=True)
-    return folder
 
 
 def known_runs() -> list:
@@ -46,26 +33,6 @@ def known_runs() -> list:
         if any(run.state == RUNNING for run in RUNS) and not bpy.app.timers.is_registered(poll_runs):
             bpy.app.timers.register(poll_runs, first_interval=0.5)
     return RUNS
-
-
-def new_folder(name: str) -> Path:
-    """RUNS/NAME-YYYYmmdd-HHMMSS[-k]: a folder of its own for each run."""
-    stem = f"{slug(name)[:40]}-{datetime.now():%Y%m%d-%H%M%S}"
-    for k in range(1000):
-        folder = runs_folder() / (stem if k == 0 else f"{stem}-{k}")
-        try:
-            folder.mkdir()
-            return folder
-        except FileExistsError:
-            continue
-    raise UserError(f"{runs_folder()}: could not make a run folder")
-
-
-def labels(fields) -> dict:
-    """The names of the fields of ``fields`` (an operator, or a property group) by keyword: they
-    are named as the CLI's keywords."""
-    properties = getattr(fields, "properties", fields).bl_rna.properties  # an operator keeps its fields apart
-    return {p.identifier: p.name for p in properties if p.identifier != "rna_type"}
 
 
 def finish(run: Run) -> None:
@@ -416,48 +383,6 @@ class VDM_MITSUBA_OT_clear(OnARun, bpy.types.Operator):
         run.clear()
         known_runs().remove(run)
         return {"FINISHED"}
-
-
-def check_prompt(settings_group):
-    """Starts ``prompt-weights`` for the panel's prompt; its answer lands in the panel's weights line."""
-    prompt = settings_group.prompt
-    if not prompt.strip():
-        settings_group.weights = ""
-        return
-    folder = new_folder("weights")
-    run = Run("weights", folder, [["prompt-weights", prompt, "--guidance", settings_group.guidance]],
-              "Weights", labels(settings_group))
-    try:
-        run.start(bpy.path.abspath(preferences().executable))
-    except OSError as err:
-        settings_group.weights = f"vdm-mitsuba could not start: {err.strerror}"
-        return
-    WEIGHTS.append((settings_group, prompt, run))
-    if not bpy.app.timers.is_registered(poll_weights):
-        bpy.app.timers.register(poll_weights, first_interval=0.3)
-
-
-WEIGHTS = []  # (settings, prompt, run) of the prompt checks under way
-
-
-def show_weights(group, prompt: str):
-    """A prompt check's finish: its weights in ``group``'s line, if its prompt is still ``prompt``."""
-    def finish(run):
-        answer = json.loads(run.last_line())
-        if group.prompt == prompt:
-            group.weights = "  ·  ".join(f"{f['text']} ×{f['weight']:.3g}" for f in answer["fragments"])
-    return finish
-
-
-def poll_weights():
-    for check in list(WEIGHTS):
-        group, prompt, run = check
-        if not run.poll(show_weights(group, prompt)):
-            WEIGHTS.remove(check)
-            shutil.rmtree(run.folder, ignore_errors=True)
-            if run.state == "failed" and group.prompt == prompt:
-                group.weights = "Syntax: " + run.reason
-    return 0.3 if WEIGHTS else None
 
 
 CLASSES = (VDM_MITSUBA_OT_brush_from_sculpt, VDM_MITSUBA_OT_brush_from_selection, VDM_MITSUBA_OT_brush_from_text,

@@ -6,6 +6,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from .runs import BUILT, BUILT_JSON
+from .weights import check_prompt
 
 AXES = [("blender", "Blender", "R = brush X, G = Y, B = normal (Blender's VDM Brush Baker)"),
         ("text2vdm", "Text2VDM release", "the authors' released EXRs (normal in G)"),
@@ -76,8 +77,6 @@ def built_executable() -> str:
 
 
 def _prompt_changed(self, context):
-    from .operators import check_prompt
-
     check_prompt(self)
 
 
