@@ -134,6 +134,18 @@ def edge_counts(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return sides[first], count
 
 
+def connected_pieces(count: int, edges: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """(V,) a label per vertex of ``count``: the connected pieces of the vertices ``keep`` (V,) bool
+    over ``edges`` (E, 2) (a vertex left out is a piece of its own)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    edges = np.asarray(edges, np.int64)
+    kept = edges[keep[edges[:, 0]] & keep[edges[:, 1]]]
+    graph = coo_matrix((np.ones(len(kept)), (kept[:, 0], kept[:, 1])), shape=(count, count))
+    return connected_components(graph, directed=False)[1]
+
+
 def weld(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The mesh with coincident vertices merged and unused ones dropped: (V', 3) vertices, (F, 3)
     int64 faces and (V,) int64 the welded index of each vertex given (-1 for an unused one).

@@ -29,6 +29,10 @@ ITERATIONS = 6  # of map, fill and normal, at most
 SETTLED = 1e-8  # the normal has settled when it moves less than this (radians)
 MAP_STEPS = 10  # Gauss-Newton steps of the map onto the host, at most
 MAP_SETTLED = 1e-6  # radii: the map has settled when no vertex moves further
+# radii: a region vertex this close to the host, joined to the ring through such vertices, is at
+# rest and stays where it lies, the map placing only the others. Tight, because a vertex held
+# loses any sideways move it made: a sheared bump's skirt moves 0.6 x as far sideways as up.
+RESTING = 1e-5
 
 
 class Host(NamedTuple):
@@ -71,14 +75,15 @@ class RegionMap:
         rows = self.laplacian[self.inner]
         self.inner_laplacian = rows[:, self.inner].tocsc()
         self.held = rows[:, ring]
-        self.factor = splu(self.inner_laplacian)
+        self.factor = splu(self.inner_laplacian) if self.inner.any() else None  # None: every vertex held
 
     def flat(self, ring_plane: np.ndarray) -> np.ndarray:
         """(N, 2) the map onto the plane itself, the ring at ``ring_plane`` (K, 2): each inner vertex
         at the mean of its neighbours, L_ii p_i = -L_ib p_b."""
         plane = np.zeros((len(self.ring), 2))
         plane[self.ring] = ring_plane
-        plane[self.inner] = self.factor.solve(-(self.held @ ring_plane))
+        if self.factor is not None:
+            plane[self.inner] = self.factor.solve(-(self.held @ ring_plane))
         return plane
 
     def onto(self, plane: np.ndarray, ring_height: np.ndarray, fill: HeightFill) -> tuple[np.ndarray, np.ndarray]:
@@ -89,7 +94,7 @@ class RegionMap:
         sampled = fill.sampled() if self.inner.sum() > GRID_COUNT ** 2 else fill  # a grid when it is fewer points
         plane, height = plane.copy(), np.zeros(len(self.ring))
         height[self.ring] = ring_height
-        for _ in range(MAP_STEPS):
+        for _ in range(MAP_STEPS if self.factor is not None else 0):
             height[self.inner], slope = sampled.at(plane[self.inner], gradient=True)
             step = self._step(plane, height, slope)
             plane[self.inner] += step
@@ -120,6 +125,16 @@ class RegionMap:
         return step.reshape(count, 2)
 
 
+def resting(local: np.ndarray, fill: HeightFill, ring: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(N,) bool the region's vertices at rest: the ring, and those within RESTING of the host's
+    heights (``local`` (N, 3) in the brush frame) joined to the ring through such vertices."""
+    from ..meshes import connected_pieces
+
+    near = ring | (np.abs(local[:, 2] - fill.at(local[:, :2])) < RESTING)
+    pieces = connected_pieces(len(local), edges, near)
+    return near & np.isin(pieces, pieces[ring])
+
+
 def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, ring: np.ndarray, band: np.ndarray,
                   band_ring: np.ndarray, band_normals: np.ndarray,
                   frame_of: Callable[[np.ndarray], np.ndarray]) -> Host:
@@ -130,14 +145,14 @@ def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, r
                 and polygon edges (E, 2) over them; ring (N,) bool: the vertices at rest around it.
     band      : (M, 3) the surface at rest around the region, ``band_ring`` (M,) bool which of it
                 is the ring, ``band_normals`` (M, 3) its vertex normals.
-    Starts from the band's mean normal and fills again until the normal settles; the band's
-    points the fill goes through, and whether over a quadric, are the first frame's. Raises
-    UVError when the map folds a triangle (the ring's projection bends back on itself).
+    The vertices that lie on the host (``resting``) stay where they are; the others are mapped
+    onto it (RegionMap). Starts from the band's mean normal and fills again until the normal
+    settles; the band's points the fill goes through, and whether over a quadric, are the first
+    frame's. Raises UVError when the map folds a triangle (the ring's projection bends back).
     """
     normal = band_normals.sum(axis=0)
     normal /= np.linalg.norm(normal)
     known = band[band_samples(band, band_ring, band_normals, normal)]
-    region_map = RegionMap(edges, ring)
     quadric, rest = None, None
     for _ in range(ITERATIONS):
         frame = frame_of(normal)
@@ -145,8 +160,13 @@ def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, r
         if quadric is None:
             quadric = choose_quadric(heights[:, :2], heights[:, 2])
         fill = HeightFill.through(heights[:, :2], heights[:, 2], quadric)
-        start = region_map.flat(local[ring, :2]) if rest is None else rest @ frame[:2].T  # the last frame's, turned
-        plane, height = region_map.onto(start, local[ring, 2], fill)
+        held = resting(local, fill, ring, edges)
+        region_map = RegionMap(edges, held)
+        start = region_map.flat(local[held, :2]) if rest is None else rest @ frame[:2].T  # the last frame's, turned
+        start[held] = local[held, :2]
+        plane, height = region_map.onto(start, local[held, 2], fill)
+        lying = held & ~ring  # where they lie on the plane, but the host's height under them: the VDM's 0 is the host
+        height[lying] = fill.at(plane[lying])
         rest = np.concatenate([plane, height[:, None]], axis=1) @ frame  # back in the file's axes
         rest[ring] = positions[ring]
         settled = area_normal(rest, vertex_normals(rest, faces), np.zeros(3), 1.0)

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..config import PickConfig, view_vectors
 from ..errors import InputError
-from ..meshes import MeshFile, edge_counts, mesh_from_arrays, read_mesh_file, triangle_edges, weld
+from ..meshes import MeshFile, connected_pieces, edge_counts, mesh_from_arrays, read_mesh_file, triangle_edges, weld
 from ..stamp import NORMAL_RADIUS_FACTOR, VIEWS, area_normal, brush_frame, vertex_normals
 from ..vdm import zero_border
 from .bake import UVError, bake_points, points_to_vdm, signed_areas
@@ -149,16 +149,6 @@ def check_centre(config: PickConfig, mesh: MeshFile) -> None:
 
 # --- 2. the region ---
 
-def _components(count: int, edges: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """(V,) a label per vertex: the connected pieces of the vertices ``keep`` over ``edges``."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    kept = edges[keep[edges[:, 0]] & keep[edges[:, 1]]]
-    graph = coo_matrix((np.ones(len(kept)), (kept[:, 0], kept[:, 1])), shape=(count, count))
-    return connected_components(graph, directed=False)[1]
-
-
 def radius_region(faces: np.ndarray, distance: np.ndarray, border: np.ndarray, rest_known: bool) -> Region:
     """The piece of surface around the centre inside the ring at rest at distance 1 (``distance``
     (V,) in radii: of the rest positions when they are known, else of the sculpt's). A detail's
@@ -166,11 +156,11 @@ def radius_region(faces: np.ndarray, distance: np.ndarray, border: np.ndarray, r
     touches and that reach neither the band's edge nor the mesh's ``border`` (V,) bool."""
     edges = triangle_edges(faces)
     inside = distance < 1
-    labels = _components(len(distance), edges, inside)
+    labels = connected_pieces(len(distance), edges, inside)
     region = inside & (labels == labels[int(np.argmin(distance))])
     if not rest_known:
         outside = ~region
-        out_labels = _components(len(distance), edges, outside)
+        out_labels = connected_pieces(len(distance), edges, outside)
         touching = edges[region[edges[:, 0]] != region[edges[:, 1]]].ravel()
         touched = np.unique(out_labels[touching[outside[touching]]])
         reaching = np.unique(out_labels[outside & ((distance >= BAND) | border)])
@@ -239,7 +229,7 @@ def band_of(positions: np.ndarray, faces: np.ndarray, region: Region) -> np.ndar
     outside = np.ones(len(positions), bool)
     outside[region.vertices[~region.ring]] = False
     near = outside & (np.sqrt((positions ** 2).sum(axis=1)) <= BAND)
-    labels = _components(len(positions), triangle_edges(faces), near)
+    labels = connected_pieces(len(positions), triangle_edges(faces), near)
     return near & np.isin(labels, labels[region.vertices[region.ring]])
 
 
