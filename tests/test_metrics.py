@@ -98,3 +98,23 @@ def test_displacement_range_and_border():
     vdm[0, 5, 1] = 0
     vdm[3, -1, 2] = -1e-9
     assert not border_is_zero(vdm)
+
+
+def test_self_intersection_tests_only_what_can_cross_and_finds_the_same_faces():
+    """A lobe of compact support folded through itself: the faces flat on the plane beyond its
+    footprint are left out of the test, and the faces found are those of the whole mesh's test."""
+    import pymeshlab
+
+    from vdm_mitsuba.vdm import pixel_positions, zero_border
+
+    x, y = np.moveaxis(pixel_positions(96), -1, 0)
+    weight = np.clip(1 - (x * x + y * y) / 0.36, 0, None) ** 2  # exactly 0 beyond 0.6 radii
+    vdm = zero_border(np.stack([0.8 * weight * np.cos(6 * y), 0 * weight, 0.15 * np.sin(9 * x) * weight],
+                               axis=-1).astype(np.float32))
+    vertices, faces = vdm_to_vertices(vdm), grid_faces(96)
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(vertices.astype(np.float64), faces.astype(np.int32)))
+    meshes.compute_selection_by_self_intersections_per_face()
+    whole = np.asarray(meshes.current_mesh().face_selection_array(), bool)
+    assert whole.sum() > 100
+    np.testing.assert_array_equal(self_intersecting_faces(vertices, faces), whole)

@@ -194,19 +194,14 @@ def fit_from_config(config: RunConfig, outputs: RunFolder, callback: Callback | 
     optimised (``fit.method``, vdm_mitsuba.fitting.routes.choose_route); the brush's config records the
     route and up axis taken and ``brush.info`` holds ``method``, ``note`` (which route and why),
     ``frame`` (how a mesh's frame was read, one line), ``stretch`` (a bake's worst stretch),
-    ``distance`` (mean, max; brush radii) and ``self_intersection`` (fraction of faces).
-    ``threads`` as for ``generate_from_config``.
+    ``distance`` (mean, max; brush radii; REPORT_SAMPLES points each way at most) and
+    ``self_intersection`` (fraction of faces). ``threads`` as for ``generate_from_config``, for the
+    optimisation (a bake needs no torch).
     """
-    with torch_threads(run_threads(outputs, threads)):
-        return _fit(config, outputs, callback, target)
-
-
-def _fit(config: RunConfig, outputs: RunFolder, callback: Callback | None, target) -> Brush:
-    from .fitting.match import FitLoss
     from .fitting.routes import choose_route
     from .fitting.targets import displaced_pixels, load_target
     from .grid import grid_faces, vdm_to_vertices
-    from .meshes import symmetric_surface_distance
+    from .meshes import REPORT_SAMPLES, symmetric_surface_distance
     from .metrics import self_intersection_ratio
 
     check_device(config.render.device)
@@ -219,13 +214,17 @@ def _fit(config: RunConfig, outputs: RunFolder, callback: Callback | None, targe
         if outputs.vdm is not None:
             brush.save(outputs.vdm, half=outputs.half)
     else:
-        loss = FitLoss((target.vertices, target.faces), config.fit, config.render, config.grid.resolution ** 2)
-        brush = run_job(config, loss, outputs, callback)
+        from .fitting.match import FitLoss
+
+        with torch_threads(run_threads(outputs, threads)):
+            loss = FitLoss((target.vertices, target.faces), config.fit, config.render, config.grid.resolution ** 2)
+            brush = run_job(config, loss, outputs, callback)
     vertices, faces = vdm_to_vertices(brush.vdm), grid_faces(config.grid.resolution)
     brush.info.update(method=config.fit.method, note=note, frame=None if target.frame is None else target.frame.line,
                       stretch=stretch,
                       distance=symmetric_surface_distance((vertices, faces), (target.vertices, target.faces),
-                                                          displaced_pixels(brush.vdm), target.displaced),
+                                                          displaced_pixels(brush.vdm), target.displaced,
+                                                          REPORT_SAMPLES),
                       self_intersection=self_intersection_ratio(vertices, faces))
     return brush
 
@@ -325,7 +324,7 @@ def pick_from_config(config: RunConfig, outputs: RunFolder, inputs=None) -> Brus
     return brush
 
 
-PICK_PREVIEW = 256  # VDM pixels the preview renders at most: a 512 px grid's 12 views take 4x as long
+PICK_PREVIEW = 128  # VDM pixels the preview renders at most: 12 views of a 512 px grid take 6x as long
 
 
 def _save_pick(brush: Brush, outputs: RunFolder) -> None:

@@ -233,13 +233,22 @@ def surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarra
     return np.linalg.norm(closest - points, axis=1)
 
 
-def symmetric_surface_distance(a: tuple, b: tuple, a_region: np.ndarray, b_region: np.ndarray) -> dict:
+REPORT_SAMPLES = 1 << 16  # points each way a run's reported distance measures at most (a 512 px grid has 4x)
+
+
+def symmetric_surface_distance(a: tuple, b: tuple, a_region: np.ndarray, b_region: np.ndarray,
+                               at_most: int | None = None) -> dict:
     """Distances between meshes a and b ((vertices, faces) each) over their regions of interest.
 
     Vertices of a in ``a_region`` are measured to b's surface and vertices of b in ``b_region``
-    to a's, so a missing part shows up as well as a misplaced one. Returns mean and max.
+    to a's, so a missing part shows up as well as a misplaced one. ``at_most``: measure no more
+    points each way, every k-th of a region (the same points each time). Returns mean and max.
     """
-    d = np.concatenate([surface_distances(a[0][a_region], *b), surface_distances(b[0][b_region], *a)])
+    def thinned(vertices, region):
+        points = np.asarray(vertices)[region]
+        return points if at_most is None else points[::max(1, -(-len(points) // at_most))]
+
+    d = np.concatenate([surface_distances(thinned(a[0], a_region), *b), surface_distances(thinned(b[0], b_region), *a)])
     if d.size == 0:
         return {"mean": 0.0, "max": 0.0, "count": 0}
     return {"mean": float(d.mean()), "max": float(d.max()), "count": int(d.size)}

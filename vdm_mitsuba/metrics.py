@@ -19,13 +19,30 @@ AXES = ("x", "y", "z")
 
 
 def self_intersecting_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(F,) bool: which of the triangles ``faces`` (F, 3) of ``vertices`` (V, 3) cross another one."""
+    """(F,) bool: which of the triangles ``faces`` (F, 3) of ``vertices`` (V, 3) cross another one.
+
+    Triangles flat on z = 0 (a brush's plane at rest) are coplanar, which the test never counts,
+    so only the others and the flat ones under their footprint (their x, y bounding box) are
+    tested: the same faces, found in a fraction of the time when a brush leaves most of its
+    plane at rest."""
     import pymeshlab
 
-    meshes = pymeshlab.MeshSet()
-    meshes.add_mesh(pymeshlab.Mesh(np.asarray(vertices, np.float64), np.asarray(faces, np.int32)))
-    meshes.compute_selection_by_self_intersections_per_face()
-    return np.asarray(meshes.current_mesh().face_selection_array(), bool)
+    vertices, faces = np.asarray(vertices, np.float64), np.asarray(faces, np.int64)
+    flat = (vertices[faces, 2] == 0).all(axis=1)
+    tested = ~flat
+    if tested.any():
+        corners = vertices[faces[tested]][..., :2].reshape(-1, 2)
+        low, high = corners.min(axis=0), corners.max(axis=0)
+        spans = vertices[faces][..., :2]
+        tested |= ((spans.max(axis=1) >= low) & (spans.min(axis=1) <= high)).all(axis=1)
+    crossing = np.zeros(len(faces), bool)
+    if tested.any():
+        used, local = np.unique(faces[tested], return_inverse=True)
+        meshes = pymeshlab.MeshSet()
+        meshes.add_mesh(pymeshlab.Mesh(vertices[used], local.reshape(-1, 3).astype(np.int32)))
+        meshes.compute_selection_by_self_intersections_per_face()
+        crossing[tested] = np.asarray(meshes.current_mesh().face_selection_array(), bool)
+    return crossing
 
 
 def self_intersection_ratio(vertices: np.ndarray, faces: np.ndarray) -> float:

@@ -26,9 +26,9 @@ SAMPLES = 400  # band vertices the fill passes through at most: all of the ring,
 # the fill: where the host curves away, heights over the plane stop being a function.
 FACING = 0.5
 ITERATIONS = 6  # of map, fill and normal, at most
-SETTLED = 1e-8  # the normal has settled when it moves less than this (radians)
+SETTLED = 1e-5  # radians: the normal has settled when it moves less (the brush turns 1e-5 x its height)
 MAP_STEPS = 10  # Gauss-Newton steps of the map onto the host, at most
-MAP_SETTLED = 1e-6  # radii: the map has settled when no vertex moves further
+MAP_SETTLED = 1e-5  # radii: the map has settled when no vertex moves further
 # radii: a region vertex this close to the host, joined to the ring through such vertices, is at
 # rest and stays where it lies, the map placing only the others. Tight, because a vertex held
 # loses any sideways move it made: a sheared bump's skirt moves 0.6 x as far sideways as up.

@@ -35,7 +35,6 @@ from .mapping import topology_problem, worst_stretch
 
 # Blender's OBJ exporter writes Y up (as ZBrush's and 3D-Coat's do), its PLY exporter Z up (SPEC section 6).
 AUTO_UP = {".obj": "Y"}
-DISTANCE_SAMPLES = 1 << 14  # points each way the reported distance measures at most, by stride
 
 
 class PickInputs(NamedTuple):
@@ -264,7 +263,7 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
     """The brush of ``config``'s pick from ``inputs`` (``read_inputs``). Raises InputError (one line
     naming the input) for a region that is not a disk, one that reaches the mesh's border without
     a base, and a host that folds over the brush plane within it."""
-    from ..meshes import symmetric_surface_distance
+    from ..meshes import REPORT_SAMPLES, symmetric_surface_distance
 
     centre, radius = np.asarray(config.at, np.float64), float(config.radius)
     mesh, base = inputs.mesh, inputs.base
@@ -316,21 +315,14 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
     # 5. the report
     from ..grid import grid_faces, vdm_to_vertices
 
-    measured = np.zeros(config.resolution ** 2, bool)
-    measured[_every(pixel)] = True
-    inner = np.zeros(len(region.vertices), bool)
-    inner[_every(np.flatnonzero(~region.ring))] = True
+    covered = np.zeros(config.resolution ** 2, bool)
+    covered[pixel] = True
     distance = symmetric_surface_distance((vdm_to_vertices(vdm), grid_faces(config.resolution)),
-                                          (flattened, sub_faces), measured, inner)
+                                          (flattened, sub_faces), covered, ~region.ring, REPORT_SAMPLES)
     line = frame_line(centre, radius, host.frame, view, up_axis)
     return Picked(vdm, host.frame, view, up_axis, line, "estimated" if rest is None else "base",
                   float(np.abs(host.height).max()), worst_stretch(flattened, sub_faces, uvs),
                   {"mean": distance["mean"], "max": distance["max"]})
-
-
-def _every(indices: np.ndarray) -> np.ndarray:
-    """``indices`` thinned by a stride to DISTANCE_SAMPLES at most."""
-    return indices[::max(1, -(-len(indices) // DISTANCE_SAMPLES))]
 
 
 def frame_line(centre: np.ndarray, radius: float, frame: np.ndarray, view: str, up_axis: str) -> str:
