@@ -141,6 +141,18 @@ def edge_counts(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return sides[first], count
 
 
+def connected_pieces(count: int, edges: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """(V,) a label per vertex of ``count``: the connected pieces of the vertices ``keep`` (V,) bool
+    over ``edges`` (E, 2) (a vertex left out is a piece of its own)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    edges = np.asarray(edges, np.int64)
+    kept = edges[keep[edges[:, 0]] & keep[edges[:, 1]]]
+    graph = coo_matrix((np.ones(len(kept)), (kept[:, 0], kept[:, 1])), shape=(count, count))
+    return connected_components(graph, directed=False)[1]
+
+
 def weld(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The mesh with coincident vertices merged and unused ones dropped: (V', 3) vertices, (F, 3)
     int64 faces and (V,) int64 the welded index of each vertex given (-1 for an unused one).
@@ -228,13 +240,22 @@ def surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarra
     return np.linalg.norm(closest - points, axis=1)
 
 
-def symmetric_surface_distance(a: tuple, b: tuple, a_region: np.ndarray, b_region: np.ndarray) -> dict:
+REPORT_SAMPLES = 1 << 16  # points each way a run's reported distance measures at most (a 512 px grid has 4x)
+
+
+def symmetric_surface_distance(a: tuple, b: tuple, a_region: np.ndarray, b_region: np.ndarray,
+                               at_most: int | None = None) -> dict:
     """Distances between meshes a and b ((vertices, faces) each) over their regions of interest.
 
     Vertices of a in ``a_region`` are measured to b's surface and vertices of b in ``b_region``
-    to a's, so a missing part shows up as well as a misplaced one. Returns mean and max.
+    to a's, so a missing part shows up as well as a misplaced one. ``at_most``: measure no more
+    points each way, every k-th of a region (the same points each time). Returns mean and max.
     """
-    d = np.concatenate([surface_distances(a[0][a_region], *b), surface_distances(b[0][b_region], *a)])
+    def thinned(vertices, region):
+        points = np.asarray(vertices)[region]
+        return points if at_most is None else points[::max(1, -(-len(points) // at_most))]
+
+    d = np.concatenate([surface_distances(thinned(a[0], a_region), *b), surface_distances(thinned(b[0], b_region), *a)])
     if d.size == 0:
         return {"mean": 0.0, "max": 0.0, "count": 0}
     return {"mean": float(d.mean()), "max": float(d.max()), "count": int(d.size)}

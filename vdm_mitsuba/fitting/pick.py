@@ -25,7 +25,7 @@ import numpy as np
 
 from ..config import PickConfig, view_vectors
 from ..errors import InputError
-from ..meshes import MeshFile, edge_counts, mesh_from_arrays, read_mesh_file, triangle_edges, weld
+from ..meshes import MeshFile, connected_pieces, edge_counts, mesh_from_arrays, read_mesh_file, triangle_edges, weld
 from ..stamp import NORMAL_RADIUS_FACTOR, VIEWS, area_normal, brush_frame, vertex_normals
 from ..vdm import zero_border
 from .bake import UVError, bake_points, points_to_vdm, signed_areas
@@ -35,7 +35,6 @@ from .mapping import topology_problem, worst_stretch
 
 # Blender's OBJ exporter writes Y up (as ZBrush's and 3D-Coat's do), its PLY exporter Z up (SPEC section 6).
 AUTO_UP = {".obj": "Y"}
-DISTANCE_SAMPLES = 1 << 14  # points each way the reported distance measures at most, by stride
 
 
 class PickInputs(NamedTuple):
@@ -149,16 +148,6 @@ def check_centre(config: PickConfig, mesh: MeshFile) -> None:
 
 # --- 2. the region ---
 
-def _components(count: int, edges: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """(V,) a label per vertex: the connected pieces of the vertices ``keep`` over ``edges``."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    kept = edges[keep[edges[:, 0]] & keep[edges[:, 1]]]
-    graph = coo_matrix((np.ones(len(kept)), (kept[:, 0], kept[:, 1])), shape=(count, count))
-    return connected_components(graph, directed=False)[1]
-
-
 def radius_region(faces: np.ndarray, distance: np.ndarray, border: np.ndarray, rest_known: bool) -> Region:
     """The piece of surface around the centre inside the ring at rest at distance 1 (``distance``
     (V,) in radii: of the rest positions when they are known, else of the sculpt's). A detail's
@@ -166,11 +155,11 @@ def radius_region(faces: np.ndarray, distance: np.ndarray, border: np.ndarray, r
     touches and that reach neither the band's edge nor the mesh's ``border`` (V,) bool."""
     edges = triangle_edges(faces)
     inside = distance < 1
-    labels = _components(len(distance), edges, inside)
+    labels = connected_pieces(len(distance), edges, inside)
     region = inside & (labels == labels[int(np.argmin(distance))])
     if not rest_known:
         outside = ~region
-        out_labels = _components(len(distance), edges, outside)
+        out_labels = connected_pieces(len(distance), edges, outside)
         touching = edges[region[edges[:, 0]] != region[edges[:, 1]]].ravel()
         touched = np.unique(out_labels[touching[outside[touching]]])
         reaching = np.unique(out_labels[outside & ((distance >= BAND) | border)])
@@ -239,7 +228,7 @@ def band_of(positions: np.ndarray, faces: np.ndarray, region: Region) -> np.ndar
     outside = np.ones(len(positions), bool)
     outside[region.vertices[~region.ring]] = False
     near = outside & (np.sqrt((positions ** 2).sum(axis=1)) <= BAND)
-    labels = _components(len(positions), triangle_edges(faces), near)
+    labels = connected_pieces(len(positions), triangle_edges(faces), near)
     return near & np.isin(labels, labels[region.vertices[region.ring]])
 
 
@@ -274,7 +263,7 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
     """The brush of ``config``'s pick from ``inputs`` (``read_inputs``). Raises InputError (one line
     naming the input) for a region that is not a disk, one that reaches the mesh's border without
     a base, and a host that folds over the brush plane within it."""
-    from ..meshes import symmetric_surface_distance
+    from ..meshes import REPORT_SAMPLES, symmetric_surface_distance
 
     centre, radius = np.asarray(config.at, np.float64), float(config.radius)
     mesh, base = inputs.mesh, inputs.base
@@ -326,21 +315,14 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
     # 5. the report
     from ..grid import grid_faces, vdm_to_vertices
 
-    measured = np.zeros(config.resolution ** 2, bool)
-    measured[_every(pixel)] = True
-    inner = np.zeros(len(region.vertices), bool)
-    inner[_every(np.flatnonzero(~region.ring))] = True
+    covered = np.zeros(config.resolution ** 2, bool)
+    covered[pixel] = True
     distance = symmetric_surface_distance((vdm_to_vertices(vdm), grid_faces(config.resolution)),
-                                          (flattened, sub_faces), measured, inner)
+                                          (flattened, sub_faces), covered, ~region.ring, REPORT_SAMPLES)
     line = frame_line(centre, radius, host.frame, view, up_axis)
     return Picked(vdm, host.frame, view, up_axis, line, "estimated" if rest is None else "base",
                   float(np.abs(host.height).max()), worst_stretch(flattened, sub_faces, uvs),
                   {"mean": distance["mean"], "max": distance["max"]})
-
-
-def _every(indices: np.ndarray) -> np.ndarray:
-    """``indices`` thinned by a stride to DISTANCE_SAMPLES at most."""
-    return indices[::max(1, -(-len(indices) // DISTANCE_SAMPLES))]
 
 
 def frame_line(centre: np.ndarray, radius: float, frame: np.ndarray, view: str, up_axis: str) -> str:
