@@ -2,6 +2,7 @@
 with the host at rest given and estimated; the round trip; invariance; a flat sculpt against
 ``fit``; a selection's faces; every refusal, by its line; ``pick --config`` bit for bit."""
 import functools
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -227,7 +228,10 @@ def test_pick_config_repeats_the_brush_bit_for_bit_in_a_fresh_process(tmp_path, 
     assert lines[0].endswith(", Y (0, 1, 0) in the file's axes (Z up, view top), 1 radius = 1 unit")
     assert lines[1].startswith("host at rest: estimated from the surface around the region, 0.1")
     assert "the map's worst stretch" in lines[1] and "distance of the baked brush to the region: mean" in lines[2]
-    assert {p.name for p in tmp_path.iterdir()} == {"sculpt.ply", "brush.exr", "brush.toml", "brush.png"}
+    assert {p.name for p in tmp_path.iterdir()} == {"sculpt.ply", "brush.exr", "brush.toml", "brush.png",
+                                                    "brush.status.json"}
+    status = json.loads((tmp_path / "brush.status.json").read_text())  # what a client of the run folder reads
+    assert status["state"] == "done" and status["message"].startswith("distance of the baked brush to the region")
     subprocess.run([sys.executable, "-m", "vdm_mitsuba.cli", "pick", "--config", str(tmp_path / "brush.toml"),
                     "--out", str(tmp_path / "again.exr"), "--quiet"], check=True, capture_output=True)
     assert (tmp_path / "again.exr").read_bytes() == (tmp_path / "brush.exr").read_bytes()
@@ -241,7 +245,7 @@ def test_arrays_given_with_out_are_written_beside_it_so_its_toml_repeats_the_pic
     brush = vm.pick((sculpt, faces), at=at, radius=1.0, base=(rest, faces), faces=inside, resolution=32,
                     out=tmp_path / "b.exr")
     names = {p.name for p in tmp_path.iterdir()}
-    assert names == {"b.exr", "b.toml", "b.png", "b.sculpt.ply", "b.base.ply", "b.faces.npy"}, names
+    assert names == {"b.exr", "b.toml", "b.png", "b.status.json", "b.sculpt.ply", "b.base.ply", "b.faces.npy"}, names
     assert brush.config.pick.base == str(tmp_path / "b.base.ply")
     again = vm.pick(config=tmp_path / "b.toml", out=tmp_path / "c.exr")
     assert (tmp_path / "c.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()

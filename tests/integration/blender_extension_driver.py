@@ -260,7 +260,7 @@ def main(spec_path):
 
     # 8. the background path: driven to its end; and cancelled part-way (through its stop file),
     # resumed, and still running when Blender quits
-    long = dict(TINY, iterations=20, snapshot_every=5)
+    long = dict(TINY, iterations=60, snapshot_every=5)  # long enough that the driver sees it at iteration 6 and 11
     background = report["background"] = attempt(ops.brush_from_text, prompt="A dragon scale surface",
                                                  model=spec["model"], **long)
     run = operators.latest()
@@ -335,7 +335,7 @@ def brush_from_selection(out: Path) -> dict:
     obj = blender_hosts.sphere_cap(radius=3, subdivisions=7, lowest=0.5)
     obj.name = "Cap"
     bpy.ops.object.mode_set(mode="SCULPT")
-    activate("Sculpt")
+    activate("sculpt")  # the VDM brush step 3 made
     bpy.ops.object.mode_set(mode="OBJECT")
     rest, location = blender_hosts.positions(obj), np.array([0.4, -0.3, np.sqrt(9 - 0.25)])
     blender_hosts.dab_once(obj, rest, {"location": location.tolist(), "radius": 1.0})

@@ -255,10 +255,10 @@ def test_background_run_reports_progress_to_its_end(extension):
     background = extension["report"]["background"]
     assert background["result"] == ["FINISHED"] and background["timer"] and background["state"] == "done"
     progress = [s for s in background["statuses"] if re.fullmatch(
-        r"A dragon scale surface: generate \d+/20, loss [-+.e\d]+, ETA \d\d:\d\d", s)]
+        r"A dragon scale surface: generate \d+/60, loss [-+.e\d]+, ETA \d\d:\d\d", s)]
     assert progress, background["statuses"]
     assert background["brush"] == background["exr"]
-    assert Path(background["snapshot"]).name == "iter_000020.png"
+    assert Path(background["snapshot"]).name == "iter_000060.png"
 
 
 def test_cancel_is_a_stop_file_and_the_checkpoint_is_kept(extension):

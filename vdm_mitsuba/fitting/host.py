@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..stamp import NORMAL_RADIUS_FACTOR, area_normal, vertex_normals
+from ..wording import Words, bare
 from .bake import UVError, signed_areas
 from .heights import GRID_COUNT, HeightFill, choose_quadric
 from .mapping import uniform_laplacian
@@ -171,8 +172,8 @@ def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, r
         rest[ring] = positions[ring]
         settled = area_normal(rest, vertex_normals(rest, faces), np.zeros(3), 1.0)
         if settled is None:
-            raise InputError(f"radius: no vertex of the host within {NORMAL_RADIUS_FACTOR:g} x the radius of the "
-                             "centre to take the brush normal from; expected a larger radius", "radius")
+            raise InputError(Words(bare("radius"), f": no vertex of the host within {NORMAL_RADIUS_FACTOR:g} x the "
+                                   "radius of the centre to take the brush normal from; expected a larger radius"))
         if np.linalg.norm(settled - normal) < SETTLED:
             break
         normal = settled

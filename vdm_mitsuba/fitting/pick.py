@@ -28,6 +28,7 @@ from ..errors import InputError
 from ..meshes import MeshFile, connected_pieces, edge_counts, mesh_from_arrays, read_mesh_file, triangle_edges, weld
 from ..stamp import NORMAL_RADIUS_FACTOR, VIEWS, area_normal, brush_frame, vertex_normals
 from ..vdm import zero_border
+from ..wording import Words, bare, hint, named, setting
 from .bake import UVError, bake_points, points_to_vdm, signed_areas
 from .frame import border_vertices, rotation
 from .host import BAND, Host, estimate_host
@@ -110,8 +111,8 @@ def _check_base(base: MeshFile, mesh: MeshFile, name: str) -> None:
     if counts[0] != counts[1] or not np.array_equal(base.faces, mesh.faces):
         found = (f"{counts[0][0]} vertices and {counts[0][1]} triangles, the sculpt {counts[1][0]} and {counts[1][1]}"
                  if counts[0] != counts[1] else "its triangles join other vertices than the sculpt's")
-        raise InputError(f"base {name}: {found}; expected the mesh the sculpt was made from (the same vertices "
-                         "and faces: an earlier save, a lower multires level)", "base")
+        raise InputError(Words(named("base", name), f": {found}; expected the mesh the sculpt was made from (the "
+                               "same vertices and faces: an earlier save, a lower multires level)"))
 
 
 def _read_faces(array, path: str, mesh: MeshFile) -> np.ndarray:
@@ -122,19 +123,19 @@ def _read_faces(array, path: str, mesh: MeshFile) -> np.ndarray:
                 warnings.simplefilter("ignore")
                 array = np.load(path) if path.lower().endswith(".npy") else np.loadtxt(path, dtype=np.int64, ndmin=1)
         except (OSError, ValueError) as err:
-            raise InputError(f"faces {name}: expected face indices, one a line, or a .npy array ({err})",
-                             "faces") from None
+            raise InputError(Words(named("faces", name), f": expected face indices, one a line, or a .npy array "
+                                   f"({err})")) from None
     faces = np.asarray(array)
     if faces.size and (faces.ndim != 1 or faces.dtype.kind not in "iu"):
-        raise InputError(f"faces {name}: expected a list of integer face indices, got {faces.dtype} "
-                         f"{faces.shape}", "faces")
+        raise InputError(Words(named("faces", name), f": expected a list of integer face indices, got {faces.dtype} "
+                               f"{faces.shape}"))
     if not faces.size:
-        raise InputError(f"faces {name}: names no faces; expected the indices of the region's faces", "faces")
+        raise InputError(Words(named("faces", name), ": names no faces; expected the indices of the region's faces"))
     count = len(mesh.faces) if mesh.polygons is None else int(mesh.polygons.max()) + 1
     if faces.min() < 0 or faces.max() >= count:
         bad = int(faces.min() if faces.min() < 0 else faces.max())
-        raise InputError(f"faces {name}: face {bad} is not one of the mesh's {count} faces (counted from 0)",
-                         "faces")
+        raise InputError(Words(named("faces", name), f": face {bad} is not one of the mesh's {count} faces "
+                               "(counted from 0)"))
     return np.unique(faces.astype(np.int64))
 
 
@@ -142,8 +143,9 @@ def check_centre(config: PickConfig, mesh: MeshFile) -> None:
     """InputError when no vertex of ``mesh`` lies within the radius of the centre."""
     nearest = float(np.sqrt(((np.asarray(mesh.vertices, np.float64) - config.at) ** 2).sum(axis=1).min()))
     if nearest >= config.radius:
-        raise InputError(f"at {_words(config.at)}: the mesh's nearest vertex is {nearest:.4g} units away, farther "
-                         f"than the radius {config.radius:g}; expected a point on or near the surface", "at")
+        raise InputError(Words(named("at", config.at, _words(config.at)), f": the mesh's nearest vertex is "
+                               f"{nearest:.4g} units away, farther than the radius {config.radius:g}; expected a "
+                               "point on or near the surface"))
 
 
 # --- 2. the region ---
@@ -181,16 +183,21 @@ def check_region(region: Region, faces: np.ndarray, border: np.ndarray, rest_kno
     """InputError unless the region is a disk and, with the host to estimate, has the surface
     around it: selected faces in several pieces, a hole or a handle inside, the mesh's own border."""
     if config.faces:
-        subject, keyword = f"faces {config.faces}: the selection", "faces"
+        given, subject = named("faces", config.faces), "the selection"
     else:
-        subject, keyword = f"radius = {config.radius:g}: the region around at {_words(config.at)}", "radius"
+        given, subject = radius_given(config), f"the region around at {_words(config.at)}"
     problem = topology_problem(faces[region.faces], subject, "a hole inside")
     if problem is not None:
-        raise InputError(f"{problem}; expected a disk of surface (one piece, no hole, no handle)", keyword)
+        raise InputError(Words(given, f": {problem}; expected a disk of surface (one piece, no hole, no handle)"))
     if not rest_known and border[region.vertices].any():
-        raise InputError(f"{subject} reaches the mesh's own border, which leaves no band "
-                         "of surface around it to estimate the host at rest from; pass base=REST (the mesh before "
-                         "the detail) or a smaller radius", keyword)
+        raise InputError(Words(given, f": {subject} reaches the mesh's own border, which leaves no band of surface "
+                               "around it to estimate the host at rest from; pass ", hint("base", text="REST"),
+                               " (the mesh before the detail) or a smaller radius"))
+
+
+def radius_given(config: PickConfig):
+    """The radius as an error names it: ``radius = 1`` (``--radius 1``)."""
+    return setting("radius", config.radius, f"{config.radius:g}")
 
 
 # --- 3. the host at rest and the frame ---
@@ -215,8 +222,8 @@ def known_host(rest: np.ndarray, faces: np.ndarray, region: Region, frame_of) ->
     around = faces[near[faces].any(axis=1)]  # every face of those vertices, in order: their normals exactly
     normal = area_normal(rest, vertex_normals(rest, around), np.zeros(3), 1.0) if around.size else None
     if normal is None:
-        raise InputError(f"radius: no vertex of the base within {NORMAL_RADIUS_FACTOR:g} x the radius of the centre "
-                         "to take the brush normal from; expected a larger radius", "radius")
+        raise InputError(Words(bare("radius"), f": no vertex of the base within {NORMAL_RADIUS_FACTOR:g} x the radius "
+                               "of the centre to take the brush normal from; expected a larger radius"))
     frame = frame_of(normal)
     local = rest[region.vertices] @ frame.T
     return Host(frame, local[:, :2], local[:, 2])
@@ -244,16 +251,16 @@ def estimated_host(positions: np.ndarray, mesh_faces: np.ndarray, edges: np.ndar
     normals = vertex_normals(positions, mesh_faces[band[mesh_faces].all(axis=1)])[band]
     facing = normals.sum(axis=0)
     if (normals[band_ring] @ facing <= 0).any():  # the ring at rest turns away from the band's own normal
-        raise InputError(fold, "radius")
+        raise InputError(fold)
     try:
         host = estimate_host(positions[region.vertices], faces, edges, region.ring, positions[band], band_ring,
                              normals, frame_of)
     except UVError:
-        raise InputError(fold, "radius") from None
+        raise InputError(fold) from None
     # the faces at rest beside the ring must face the brush plane, or the host folds over it there
     beside = mesh_faces[band[mesh_faces].all(axis=1) & np.isin(mesh_faces, region.vertices[region.ring]).any(axis=1)]
     if beside.size and (signed_areas((positions @ host.frame[:2].T)[beside]) <= 0).any():
-        raise InputError(fold, "radius")
+        raise InputError(fold)
     return host
 
 
@@ -287,9 +294,9 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
     # 3. the host at rest and the frame
     up_axis = inputs.auto_up if config.up_axis == "auto" else config.up_axis
     angle = np.deg2rad(config.angle)
-    fold = (f"radius = {config.radius:g}: the host folds over the brush plane within the region around at "
-            f"{_words(config.at)} (it curves away more than the view can see); expected a smaller radius or "
-            "another view")
+    fold = Words(radius_given(config), f": the host folds over the brush plane within the region around at "
+                 f"{_words(config.at)} (it curves away more than the view can see); expected a smaller radius or "
+                 "another view")
 
     def frame_of(normal):
         return brush_frame(normal, *screen_axes(config.view, up_axis, normal)[1:], angle)
@@ -306,11 +313,11 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
     flattened[region.ring] = np.concatenate([host.plane[region.ring], np.zeros((int(region.ring.sum()), 1))], 1)
     uvs = (host.plane + 1) / 2
     if (signed_areas(uvs[sub_faces]) < -1e-12).any():
-        raise InputError(fold, "radius")
+        raise InputError(fold)
     try:
         pixel, surface = bake_points(flattened, sub_faces, uvs, config.resolution, cover=False)
     except UVError:
-        raise InputError(fold, "radius") from None
+        raise InputError(fold) from None
     vdm = zero_border(points_to_vdm(pixel, surface, config.resolution))
     # 5. the report
     from ..grid import grid_faces, vdm_to_vertices
