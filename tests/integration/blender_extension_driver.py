@@ -379,9 +379,10 @@ def brush_from_selection(out: Path) -> dict:
         bpy.context.scene.cursor.location = cursor
         with bpy.context.temp_override(**override):
             report[case] = attempt(ops.brush_from_selection, resolution=128, wait=True)
+        (name,) = report[case]["new_brushes"]  # named as its EXR is (naming.brush_name)
         report[case].update(cursor=cursor.tolist(), mode=obj.mode, active=bpy.context.tool_settings.sculpt.brush.name,
-                            brush={k: v for k, v in brush_report("Cap pick").items() if k != "pixels"})
-        brush = bpy.data.brushes["Cap pick"]
+                            brush={k: v for k, v in brush_report(name).items() if k != "pixels"})
+        brush = bpy.data.brushes[name]
         np.save(out / f"selection_{case}_pixels.npy", blender_dab.image_pixels(brush.texture.image)[0])
         assets.remove_brush(bpy, brush)  # the next case's brush is new whether or not names are reused
         bpy.ops.object.mode_set(mode="EDIT")

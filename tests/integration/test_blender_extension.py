@@ -389,9 +389,10 @@ def test_brush_from_selection_is_picks_brush(extension, tmp_path, case):
     import vdm_mitsuba as vm
 
     report = extension["report"]["selection"][case]
-    assert report["result"] == ["FINISHED"] and report["new_brushes"] == ["Cap pick"] and len(report["new_runs"]) == 1
-    assert report["active"] == "Cap pick" and report["mode"] == "SCULPT"
-    check_brush(report["brush"], "Cap pick", "Cap_pick.exr")
+    # named as its EXR is (the package's slug of 'Cap pick'), as Brush from Sculpt's brushes are
+    assert report["result"] == ["FINISHED"] and report["new_brushes"] == ["cap_pick"] and len(report["new_runs"]) == 1
+    assert report["active"] == "cap_pick" and report["mode"] == "SCULPT"
+    check_brush(report["brush"], "cap_pick", "cap_pick.exr")
     tmp = extension["tmp"]
     vertices, triangles = np.load(tmp / "selection_vertices.npy"), np.load(tmp / "selection_triangles.npy")
     selected = np.load(tmp / "selection_faces.npy")

@@ -107,12 +107,20 @@ def _read_mesh(array, path: str, keyword: str) -> MeshFile:
 
 
 def _check_base(base: MeshFile, mesh: MeshFile, name: str) -> None:
+    """InputError unless ``base`` has the sculpt's vertices joined by the same polygons. Polygons,
+    not triangles: a reader splits a quad along the diagonal its shape suggests, so a sculpted quad
+    and its rest can be split otherwise (the base's split is the one used)."""
     counts = (len(base.vertices), len(base.faces)), (len(mesh.vertices), len(mesh.faces))
-    if counts[0] != counts[1] or not np.array_equal(base.faces, mesh.faces):
+    if counts[0] != counts[1] or not np.array_equal(_sides(base), _sides(mesh)):
         found = (f"{counts[0][0]} vertices and {counts[0][1]} triangles, the sculpt {counts[1][0]} and {counts[1][1]}"
-                 if counts[0] != counts[1] else "its triangles join other vertices than the sculpt's")
+                 if counts[0] != counts[1] else "its polygons join other vertices than the sculpt's")
         raise InputError(Words(named("base", name), f": {found}; expected the mesh the sculpt was made from (the "
                                "same vertices and faces: an earlier save, a lower multires level)"))
+
+
+def _sides(mesh: MeshFile) -> np.ndarray:
+    """(E, 2) the sides of the mesh's polygons, each once, sorted."""
+    return np.unique(np.sort(np.asarray(mesh.edges, np.int64), axis=1), axis=0)
 
 
 def _read_faces(array, path: str, mesh: MeshFile) -> np.ndarray:
