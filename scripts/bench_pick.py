@@ -7,8 +7,9 @@ subdivision 8, Blender's 9; the sphere's top at the origin, the cap down to z = 
 vertices, Blender's has 126,476). On it the ear of scenes/ear.ply (scripts/make_scenes.py's
 ``ear``: a lobe 0.85 radii high leaning 0.55 over; the issue's third-party ear, GenVDM's, is not on
 this machine) is dabbed with ``stamp`` (Blender's dab, SPEC section 7) at radius 1, top view: at
-the pole, 20 degrees down the sphere, and at the pole re-tessellated (VTK's quadric decimation
-to half the triangles, as an artist's Decimate leaves a sculpt). Each is picked back with the
+the pole, 20 degrees down the sphere, and at the pole re-tessellated, as artists leave a sculpt:
+decimated (VTK's quadric decimation to half the triangles, as Blender's Decimate collapses them)
+and remeshed (PyMeshLab's isotropic remeshing, edges 0.4 % of the cap's diagonal). Each is picked back with the
 host estimated and, where the vertices are the rest's, with it known (--base). Rows:
 
 - the symmetric surface distance (mean, max; brush radii) between the picked brush's displaced
@@ -70,6 +71,17 @@ def decimated(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
     mesh = pv.PolyData(vertices, np.hstack([np.full((len(faces), 1), 3), faces]).astype(np.int64))
     fewer = mesh.decimate(0.5, boundary_constraints=True)
     return np.asarray(fewer.points, np.float32), fewer.faces.reshape(-1, 4)[:, 1:]
+
+
+def remeshed(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh remeshed with even edges (PyMeshLab's isotropic explicit remeshing, 3 passes)."""
+    import pymeshlab
+
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(np.asarray(vertices, np.float64), np.asarray(faces, np.int32)))
+    meshes.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PercentageValue(0.4), iterations=3)
+    mesh = meshes.current_mesh()
+    return mesh.vertex_matrix().astype(np.float32), mesh.face_matrix()
 
 
 def brush_distance(a: np.ndarray, b: np.ndarray) -> dict:
@@ -143,10 +155,11 @@ def main() -> int:
                 "round_trip": round_trip(estimated.vdm, rest, faces, sculpt, at), "seconds": seconds,
                 "sag": estimated.info["sag"], "stretch": estimated.info["stretch"]}
             if name == "pole":
-                fewer = decimated(sculpt, faces)
-                again = vm.pick(fewer, at=at, radius=1.0, resolution=args.resolution)
-                figures["cases"]["pole, decimated"] = {"estimated": brush_distance(again.vdm, truth),
-                                                       "vertices": len(fewer[0])}
+                for how, retessellate in (("decimated", decimated), ("remeshed", remeshed)):
+                    mesh = retessellate(sculpt, faces)
+                    again = vm.pick(mesh, at=at, radius=1.0, resolution=args.resolution)
+                    figures["cases"][f"pole, {how}"] = {"estimated": brush_distance(again.vdm, truth),
+                                                        "vertices": len(mesh[0])}
             else:
                 write_ply(Path(folder) / "cap.ply", sculpt, faces)
         figures["flat"] = flat_case(truth, args.resolution)

@@ -89,7 +89,7 @@ def test_a_recorded_thread_count_must_be_one(tmp_path):
 def test_the_cli_names_the_flag_of_every_keyword():
     from vdm_mitsuba.cli.args import flag_message
 
-    for command in ("generate", "fit"):
+    for command in ("generate", "fit", "pick"):
         for option in run_options(command):
             err = vm.InputError(f"{option.keyword} = 0: expected something", option.keyword)
             assert flag_message(err) == f"{option.flag} 0: expected something"

@@ -18,7 +18,8 @@ from vdm_mitsuba.guidance.defaults import DEFAULT_MODEL
 
 ITEMS = ["LLVM (Dr.Jit's llvm backend)", "Mitsuba llvm_ad_rgb (--device cpu)", "Mitsuba cuda_ad_rgb (--device cuda)",
          "diffusion model (generate)", "CLIP model (eval)", "Blender (blender-library, the extension)",
-         "Ray (batch --ray)", "Chromium (the studio's browser tests)", "disk (Hugging Face cache)"]
+         "Ray (batch --ray)", "Chromium (the studio's browser tests)", "disk (Hugging Face cache)",
+         "meshes (pick, fit's bakes, stamp, previews)"]
 
 
 def doctor(tmp_path: Path, *flags, **env) -> subprocess.CompletedProcess:
@@ -31,6 +32,11 @@ def doctor(tmp_path: Path, *flags, **env) -> subprocess.CompletedProcess:
     assert done.returncode == 0, done.stderr
     assert time.time() - start < 60  # nothing is loaded or hashed
     return done
+
+
+def shadowing(folder: Path) -> str:
+    """PYTHONPATH with ``folder``'s broken modules first, then this checkout's package (as the tests import it)."""
+    return os.pathsep.join([str(folder), *filter(None, [os.environ.get("PYTHONPATH")])])
 
 
 def rows(done) -> dict:
@@ -68,6 +74,10 @@ def test_doctor_tells_the_truth_here(tmp_path):
     disk = re.fullmatch(rf"([\d.]+) GB free for {re.escape(str(tmp_path))}/hf/hub; the default model's download "
                         r"needs 5\.2 GB", found[ITEMS[8]]["status"])
     assert disk and abs(float(disk.group(1)) - free) < 1 and found[ITEMS[8]]["ok"] == (free > 5.2)
+    assert found[ITEMS[9]] == {"item": ITEMS[9], "ok": True, "fix": "",
+                               "status": f"PyVista {importlib.metadata.version('pyvista')}, libigl "
+                                         f"{importlib.metadata.version('libigl')}, SciPy "
+                                         f"{importlib.metadata.version('scipy')}"}
 
 
 def test_doctor_table(tmp_path):
@@ -83,9 +93,11 @@ def test_doctor_with_each_item_missing(tmp_path):
     shadow = tmp_path / "shadow" / "ray"
     shadow.mkdir(parents=True)
     (shadow / "__init__.py").write_text("raise ImportError('ray is broken here (a test)')\n")
+    (shadow.parent / "pyvista").mkdir()
+    (shadow.parent / "pyvista" / "__init__.py").write_text("raise ImportError('pyvista is broken here (a test)')\n")
     blender = tmp_path / "no" / "python"
     found = rows(doctor(tmp_path, "--json", DRJIT_LIBLLVM_PATH="/no/libLLVM-19.so", VDM_BLENDER_PYTHON=str(blender),
-                        PATH=str(Path(sys.executable).parent), PYTHONPATH=str(tmp_path / "shadow")))
+                        PATH=str(Path(sys.executable).parent), PYTHONPATH=shadowing(tmp_path / "shadow")))
     assert not any(row["ok"] for item, row in found.items() if item != ITEMS[8])
     assert found[ITEMS[0]]["status"] == "DRJIT_LIBLLVM_PATH=/no/libLLVM-19.so: expected an existing libLLVM 16 or newer"
     assert found[ITEMS[1]]["status"] == "not usable without a libLLVM 16+"
@@ -96,6 +108,7 @@ def test_doctor_with_each_item_missing(tmp_path):
     assert found[ITEMS[6]]["status"] == "cannot import ray: ray is broken here (a test)"
     assert found[ITEMS[7]] == {"item": ITEMS[7], "ok": False, "status": "no chromium on PATH",
                                "fix": "bash scripts/setup.sh (apt-get install chromium)"}
+    assert found[ITEMS[9]]["status"] == "the check failed: ImportError: pyvista is broken here (a test)"
 
 
 def test_doctor_survives_a_broken_install(tmp_path):
@@ -103,7 +116,7 @@ def test_doctor_survives_a_broken_install(tmp_path):
     for name in ("drjit", "mitsuba"):
         (tmp_path / "shadow" / name).mkdir(parents=True)
         (tmp_path / "shadow" / name / "__init__.py").write_text(f"raise ImportError('no {name} (a test)')\n")
-    found = rows(doctor(tmp_path, "--json", PYTHONPATH=str(tmp_path / "shadow")))
+    found = rows(doctor(tmp_path, "--json", PYTHONPATH=shadowing(tmp_path / "shadow")))
     for item, name in ((ITEMS[0], "drjit"), (ITEMS[1], "mitsuba")):
         assert found[item] == {"item": item, "ok": False,
                                "status": f"the check failed: ImportError: no {name} (a test)",

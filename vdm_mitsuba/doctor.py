@@ -82,6 +82,18 @@ def mitsuba_cuda(item: str) -> Finding:
     return Finding(item, True, f"{torch.cuda.get_device_name()}: torch and Dr.Jit both see it")
 
 
+def meshes(item: str) -> Finding:
+    """What reads, maps and bakes meshes (pick, fit's bakes, stamp, previews): PyVista, libigl, SciPy."""
+    from importlib.metadata import version
+
+    import igl  # noqa: F401 (imported to find it broken here rather than in a run)
+    import pyvista
+    import scipy.sparse.linalg  # noqa: F401
+
+    return Finding(item, True, f"PyVista {pyvista.__version__}, libigl {version('libigl')}, SciPy "
+                               f"{version('scipy')}")
+
+
 def _size(folder: Path) -> int:
     return sum(path.stat().st_size for path in folder.rglob("*") if path.is_file())
 
@@ -179,6 +191,7 @@ CHECKS = (
     ("Ray (batch --ray)", ray),
     ("Chromium (the studio's browser tests)", chromium),
     ("disk (Hugging Face cache)", disk),
+    ("meshes (pick, fit's bakes, stamp, previews)", meshes),
 )
 
 
