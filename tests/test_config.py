@@ -92,7 +92,7 @@ def test_the_cli_names_the_flag_of_every_keyword():
     from vdm_mitsuba.errors import flag_names
 
     parsers = command_parsers(build_parser())
-    for command in ("generate", "fit"):
+    for command in ("generate", "fit", "pick"):
         for option in run_options(command):
             err = vm.InputError.bad_value(option.keyword, 0, "something")
             assert err.worded(flag_names(parsers[command])) == f"{option.flag} 0: expected something"
