@@ -235,7 +235,10 @@ def main(spec_path):
                                               - blender_dab.image_pixels(mine)[0]).max())
     report["library"]["image_differences"] = differences
 
-    # 7. no brush replaces another: the same object sculpted, brushed, sculpted anew and brushed
+    # 7. brush from selection (before the background runs, which must still run as Blender quits)
+    report["selection"] = brush_from_selection(out)
+
+    # 8. no brush replaces another: the same object sculpted, brushed, sculpted anew and brushed
     # again gives two brushes; the same EXR imported again (changed on disk) updates its own brush
     twice = report["twice"] = {}
     obj = grid("Twice", 32)
@@ -258,7 +261,7 @@ def main(spec_path):
     arrays["import_again"] = again["brush"].pop("pixels")
     again["named"] = sorted(b.name for b in bpy.data.brushes if b.library is None and b.name.startswith("bump"))
 
-    # 8. the background path: driven to its end; and cancelled part-way (through its stop file),
+    # 9. the background path: driven to its end; and cancelled part-way (through its stop file),
     # resumed, and still running when Blender quits
     long = dict(TINY, iterations=60, snapshot_every=5)  # long enough that the driver sees it at iteration 6 and 11
     background = report["background"] = attempt(ops.brush_from_text, prompt="A dragon scale surface",
@@ -284,7 +287,7 @@ def main(spec_path):
     drive(operators, run, stop_at=11)
     report["quit"] = {"folder": run.folder.name, "iteration": run.iteration, "state": run.state}
 
-    # 9. a run stopped between its commands (two imports, cancelled during the first), cleared next session
+    # 10. a run stopped between its commands (two imports, cancelled during the first), cleared next session
     between = report["between"] = attempt(ops.import_vdm, directory=str(imports[0].parent),
                                           files=[{"name": p.name} for p in imports], in_axes="blender")
     stopped = operators.latest()
@@ -294,7 +297,6 @@ def main(spec_path):
 
     report["runs"] = sorted(p.name for p in runs_folder().iterdir())
     report["runs_folder"] = str(runs_folder())
-    report["selection"] = brush_from_selection(out)
     np.savez(out / "arrays.npz", **arrays)
     (out / "report.json").write_text(json.dumps(report, indent=1))
     bpy.utils._on_exit()  # what Blender calls as it quits (WM_exit_ex; the bpy module does not): add-ons unregister
@@ -325,7 +327,7 @@ def restarted(spec_path):
 
 
 def brush_from_selection(out: Path) -> dict:
-    """8. Brush from Selection on an icosphere cap sculpted with the Sculpt brush, then moved,
+    """7. Brush from Selection on an icosphere cap sculpted with the Sculpt brush, then moved,
     turned and scaled (pick works in the exported world coordinates): the faces around the dab
     selected in Edit Mode, the 3D cursor on them, run in the viewport; the cursor away, run with
     no 3D view (the selection's centre, top view); and bad input. Writes the sculpt's world

@@ -234,9 +234,10 @@ def test_no_brush_replaces_another(extension, tmp_path):
     under Blender's next free name, each with its own run's pixels. The same EXR imported again
     after it changed on disk: its own brush updated, no second one."""
     twice = extension["report"]["twice"]
-    assert [twice[k]["new_brushes"] for k in ("0", "1")] == [["Twice"], ["Twice.001"]]
-    for k, name in (("0", "Twice"), ("1", "Twice.001")):
-        check_brush(twice[k]["brush"], name, "Twice.exr")
+    # named as their EXR is (the package's slug of the object's name)
+    assert [twice[k]["new_brushes"] for k in ("0", "1")] == [["twice"], ["twice.001"]]
+    for k, name in (("0", "twice"), ("1", "twice.001")):
+        check_brush(twice[k]["brush"], name, "twice.exr")
         export_brush(twice[k]["brush"]["source"], tmp_path / f"{k}.exr", resolution=128)
         np.testing.assert_array_equal(extension["arrays"][f"twice_{k}"], read_exr(tmp_path / f"{k}.exr"))
     first, second = (extension["arrays"][f"twice_{k}"] for k in ("0", "1"))
@@ -293,8 +294,9 @@ def test_a_run_stopped_between_its_commands_is_cleared(extension):
     assert between["state"] == "interrupted" and between["step"] == 1
     assert between["message"] == "stopped between its commands; Resume runs it again"
     assert again["cleared"]["result"] == ["FINISHED"] and again["cleared"]["gone"]
-    # the run folders left: one per brush made, none for checks, failures or the cleared run
-    assert len(extension["report"]["runs"]) == 6 and len(again["runs"]) == 5
+    # the run folders left: one per brush made (the twice-brushed sculpt's two and the re-import, the
+    # selection's two included), none for checks, failures or the cleared run
+    assert len(extension["report"]["runs"]) == 11 and len(again["runs"]) == 10
 
 
 def test_panel_offers_every_way_to_a_brush_and_the_run(extension):
@@ -343,7 +345,7 @@ SELECTION_BAD = {
               "patch of the surface around the detail",
     "modifier": "Brush from selection: 'Cap' has modifiers (Subdivision): apply them first, since the selection "
                 "names the mesh's own faces",
-    "refused by pick": "vdm-mitsuba pick: error: --faces faces.txt: the selection reaches the mesh's own border",
+    "refused by pick": "Brush from Selection: faces faces.txt: the selection reaches the mesh's own border",
 }
 
 
