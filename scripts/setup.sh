@@ -30,7 +30,7 @@ if [ "$(uname -s)" = Linux ] && ! have_egl; then
   $SUDO apt-get install -y -qq libegl1 libegl-mesa0 libgl1-mesa-dri >/dev/null
 fi
 
-# PyMeshLab's wheel (mesh self-intersection) links the system's libGL and libOpenGL
+# PyMeshLab's wheel (the tests' oracle for the mesh self-intersection figure) links the system's libGL and libOpenGL
 have_gl() { ls /usr/lib/*-linux-gnu/libGL.so.1 /usr/lib/*-linux-gnu/libOpenGL.so.0 >/dev/null 2>&1; }
 
 if [ "$(uname -s)" = Linux ] && ! have_gl; then

@@ -13,7 +13,7 @@ the same loop (jobs.build_optimisation, the release's uniform Adam, lr and clip)
   laplacian reg  lambda 0 plus W * sum |L (v - v0)|^2 in the loss (vdm_mitsuba.regularize),
                  for each weight W given: a weak one tangles, a strong one also holds the mesh still
 
-It prints each variant's mesh self-intersection ratio (PyMeshLab, the paper's measure), flipped
+It prints each variant's mesh self-intersection ratio (PyMeshLab's faces, the paper's measure), flipped
 faces and displacement range; the paper's ordering is lambda 15 lowest.
 """
 import argparse

@@ -4,6 +4,7 @@ import pytest
 
 from vdm_mitsuba.grid import grid_faces, rest_positions, vdm_to_vertices
 from vdm_mitsuba.initial import spike_vdm
+from vdm_mitsuba.intersect import crossing_candidates
 from vdm_mitsuba.metrics import (
     border_is_zero,
     displacement_range,
@@ -98,3 +99,57 @@ def test_displacement_range_and_border():
     vdm[0, 5, 1] = 0
     vdm[3, -1, 2] = -1e-9
     assert not border_is_zero(vdm)
+
+
+def _pymeshlab_crossing(vertices, faces) -> np.ndarray:
+    """The oracle: PyMeshLab's own selection, what the paper measured with."""
+    import pymeshlab
+
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(np.asarray(vertices, np.float64), np.asarray(faces, np.int32)))
+    meshes.compute_selection_by_self_intersections_per_face()
+    return np.asarray(meshes.current_mesh().face_selection_array(), bool)
+
+
+def _meshes():
+    """Meshes with and without self-intersections: brush grids (smooth, noisy, an overhang folded
+    through the plane; the winding argument narrows these) and closed or loose ones (it cannot)."""
+    import pyvista as pv
+
+    rng = np.random.default_rng(0)
+    noisy = {}
+    for scale in (0.01, 0.03, 0.1):  # from a few crossing faces to nearly all
+        vdm = rng.normal(scale=scale, size=(48, 48, 3)).astype(np.float32)
+        vdm[[0, -1]] = vdm[:, [0, -1]] = 0
+        noisy[f"noise {scale}"] = (vdm_to_vertices(spike_vdm(48) + vdm), grid_faces(48))
+    x = np.linspace(-1, 1, 64)
+    bump = np.exp(-(x[None, :] ** 2 + x[:, None] ** 2) / 0.05)
+    fold = np.stack([0.6 * bump, 0 * bump, 0.3 * bump * np.sin(6 * x[None, :])], -1).astype(np.float32)
+    sphere = pv.Icosphere(nsub=2)
+    one = pv.Sphere(theta_resolution=16, phi_resolution=16)
+    two = one.merge(one.translate((0.5, 0, 0), inplace=False), merge_points=False)
+    dented = np.array(sphere.points)
+    dented[0] *= -1.5  # a vertex pushed through the sphere and out of its other side
+    return {"spike": (vdm_to_vertices(spike_vdm(48, height=2.0)), grid_faces(48)), **noisy,
+            "fold": (vdm_to_vertices(fold), grid_faces(64)),
+            "sphere": (np.array(sphere.points), sphere.faces.reshape(-1, 4)[:, 1:]),
+            "dented sphere": (dented, sphere.faces.reshape(-1, 4)[:, 1:]),
+            "two spheres": (np.array(two.points), two.faces.reshape(-1, 4)[:, 1:]),
+            "soup": (rng.random((300, 3)), rng.integers(0, 300, (200, 3)))}
+
+
+def test_the_same_faces_as_pymeshlab():
+    """vdm_mitsuba.intersect against PyMeshLab itself, face by face, on meshes that have and have
+    not self-intersections."""
+    counts = {}
+    for name, (vertices, faces) in _meshes().items():
+        ours, theirs = self_intersecting_faces(vertices, faces), _pymeshlab_crossing(vertices, faces)
+        assert np.array_equal(ours, theirs), (name, int(ours.sum()), int(theirs.sum()))
+        counts[name] = int(theirs.sum())
+    assert counts["spike"] == counts["sphere"] == 0
+    assert 0 < counts["noise 0.01"] < counts["noise 0.03"] < counts["noise 0.1"] and counts["noise 0.1"] > 4000
+    assert min(counts["fold"], counts["dented sphere"], counts["two spheres"], counts["soup"]) > 0
+    narrowed = {name: crossing_candidates(np.asarray(v, np.float64), np.asarray(f, np.int64)).mean()
+                for name, (v, f) in _meshes().items()}
+    assert narrowed["noise 0.01"] < 0.2 and narrowed["fold"] < 0.2 and narrowed["spike"] == 0  # both paths tested
+    assert narrowed["sphere"] == narrowed["soup"] == 1

@@ -1,11 +1,13 @@
 """Quality figures of a brush (paper section 4.2) as plain functions over arrays.
 
-Mesh self-intersection is the paper's: self-intersecting faces / all faces, found by PyMeshLab
-(the library the authors' figures come from; VCG's per-face test behind MeshLab's "Select
-Self Intersecting Faces"). Faces that share an edge never count; faces that share one vertex
-count only if the rest of one crosses the other. Exactly coplanar overlaps are not found by
-that test, which is one reason ``flipped_faces`` is reported beside it: a grid face folded over
-in the plane faces -Z.
+Mesh self-intersection is the paper's: self-intersecting faces / all faces, as PyMeshLab finds
+them (the library the authors' figures come from; VCG's per-face test behind MeshLab's "Select
+Self Intersecting Faces"), computed by vdm_mitsuba.intersect, which gives PyMeshLab's faces
+(tests/test_metrics.py holds it to PyMeshLab) without loading Qt into the process: PyMeshLab
+loaded first in a thread other than the main one made the interpreter abort at exit. Faces
+that share an edge never count; faces that share one vertex count only if the rest of one
+crosses the other. Exactly coplanar overlaps are not found by that test, which is one reason
+``flipped_faces`` is reported beside it: a grid face folded over in the plane faces -Z.
 
 The geometry CLIP score is the cosine similarity between CLIP's embeddings of the prompt and
 of shaded uniform-albedo renders (RichDreamer's measure, cited by the paper), averaged over
@@ -13,19 +15,10 @@ the views; see ``clip_similarities`` and vdm_mitsuba/clip.py.
 """
 import numpy as np
 
+from .intersect import self_intersecting_faces
 from .vdm import border_pixels
 
 AXES = ("x", "y", "z")
-
-
-def self_intersecting_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(F,) bool: which of the triangles ``faces`` (F, 3) of ``vertices`` (V, 3) cross another one."""
-    import pymeshlab
-
-    meshes = pymeshlab.MeshSet()
-    meshes.add_mesh(pymeshlab.Mesh(np.asarray(vertices, np.float64), np.asarray(faces, np.int32)))
-    meshes.compute_selection_by_self_intersections_per_face()
-    return np.asarray(meshes.current_mesh().face_selection_array(), bool)
 
 
 def self_intersection_ratio(vertices: np.ndarray, faces: np.ndarray) -> float:
