@@ -197,3 +197,34 @@ def test_generate_runs_coarse_to_fine_when_asked(guide):
                         callback=lambda i, loss, b: seen.append(b.vdm.shape), **SMALL)
     assert brush.vdm.shape == (16, 16, 3) and seen == [(16, 16, 3)] * 4
     assert not np.array_equal(brush.vdm, vm.generate("a horn", guide=guide, iterations=4, **SMALL).vdm)
+
+
+def test_fit_and_evaluate_from_a_worker_thread_then_the_process_exits_cleanly(tmp_path):
+    """A render farm's worker pool, a Blender timer: the API from a thread other than the main one.
+    PyMeshLab loaded first in such a thread made the interpreter abort at exit
+    (malloc_consolidate(): unaligned fastbin chunk detected, status 134); the figure is now ours."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(vm.__file__).resolve().parents[1]
+    code = f"""
+import threading
+import vdm_mitsuba as vm
+results = []
+def work():
+    brush = vm.fit({str(root / "scenes" / "ear.ply")!r}, resolution=32, out={str(tmp_path / "new" / "ear.exr")!r})
+    results.append(brush.info["self_intersection"])
+    results.append(vm.evaluate([brush.path])["brushes"][0]["self_intersection"])
+worker = threading.Thread(target=work)
+worker.start()
+worker.join()
+print(results)
+"""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.strip() == "[0.0, 0.0]", done.stdout + done.stderr[-3000:]
+    assert (tmp_path / "new" / "ear.exr").is_file()  # out= makes its folder

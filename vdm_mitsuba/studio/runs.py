@@ -108,10 +108,6 @@ class RunQueue:
     """
 
     def __init__(self, root: Path):
-        # PyMeshLab (a fit's self-intersection figure) loaded first in the worker thread aborts the
-        # process at exit ("malloc_consolidate(): unaligned fastbin chunk"): load it here
-        import pymeshlab  # noqa: F401
-
         self.root = Path(root) / "runs"
         self.root.mkdir(parents=True, exist_ok=True)
         self._lock = threading.Condition()
