@@ -49,13 +49,16 @@ class Host(NamedTuple):
 
 
 def band_samples(band: np.ndarray, ring: np.ndarray, normals: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """Indices into ``band`` (M, 3) of the points the fill passes through: every ring point
-    (``ring`` (M,) bool) and, by index stride, at most SAMPLES in all of those facing ``normal``
-    (their ``normals`` (M, 3) within 60 degrees of it). By index, so the same vertices are taken
-    whatever the sculpt's place, scale or turn."""
-    facing = np.flatnonzero(~ring & (normals @ normal >= FACING))
-    stride = max(1, -(-len(facing) // max(SAMPLES - int(ring.sum()), 1)))
-    return np.union1d(np.flatnonzero(ring), facing[::stride])
+    """Indices into ``band`` (M, 3) of the points the fill passes through, SAMPLES at most: of
+    the ring (``ring`` (M,) bool) a quarter of them at most, the rest of the band facing ``normal``
+    (``normals`` (M, 3) within 60 degrees of it), each by index stride, so the same vertices are
+    taken whatever the sculpt's place, scale or turn. (The ring's own heights are the host's
+    there; a dense ring taken whole would leave the band out.)"""
+    def every(indices: np.ndarray, count: int) -> np.ndarray:
+        return indices[::max(1, -(-len(indices) // max(count, 1)))]
+
+    rim = every(np.flatnonzero(ring), SAMPLES // 4)
+    return np.union1d(rim, every(np.flatnonzero(~ring & (normals @ normal >= FACING)), SAMPLES - len(rim)))
 
 
 class RegionMap:
@@ -125,12 +128,12 @@ class RegionMap:
         return step.reshape(count, 2)
 
 
-def resting(local: np.ndarray, fill: HeightFill, ring: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """(N,) bool the region's vertices at rest: the ring, and those within RESTING of the host's
+def resting(local: np.ndarray, fill: HeightFill, ring: np.ndarray, edges: np.ndarray, within: float) -> np.ndarray:
+    """(N,) bool the region's vertices at rest: the ring, and those ``within`` of the host's
     heights (``local`` (N, 3) in the brush frame) joined to the ring through such vertices."""
     from ..meshes import connected_pieces
 
-    near = ring | (np.abs(local[:, 2] - fill.at(local[:, :2])) < RESTING)
+    near = ring | (np.abs(local[:, 2] - fill.at(local[:, :2])) < within)
     pieces = connected_pieces(len(local), edges, near)
     return near & np.isin(pieces, pieces[ring])
 
@@ -160,7 +163,11 @@ def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, r
         if quadric is None:
             quadric = choose_quadric(heights[:, :2], heights[:, 2])
         fill = HeightFill.through(heights[:, :2], heights[:, 2], quadric)
-        held = resting(local, fill, ring, edges)
+        # as close as the band itself lies to the fill (a re-tessellated host strays from its own
+        # fill by what the new tessellation cut off), and no closer than RESTING
+        facing = band[band_normals @ normal >= FACING] @ frame.T
+        within = max(RESTING, 2 * float(np.quantile(np.abs(facing[:, 2] - fill.at(facing[:, :2])), 0.99)))
+        held = resting(local, fill, ring, edges, within)
         region_map = RegionMap(edges, held)
         start = region_map.flat(local[held, :2]) if rest is None else rest @ frame[:2].T  # the last frame's, turned
         start[held] = local[held, :2]
