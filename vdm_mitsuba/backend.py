@@ -14,6 +14,7 @@ from .wording import Words, hint, named
 
 MIN_LLVM = 16
 VARIANTS = {"cpu": "llvm_ad_rgb", "cuda": "cuda_ad_rgb"}
+DEVICES = tuple(VARIANTS)  # the devices a run, eval and the studio take: one list for every door
 _LLVM_GLOBS = ["/usr/lib/*-linux-gnu/libLLVM*.so*", "/usr/lib/llvm-*/lib/libLLVM*.so*", "/usr/lib64/libLLVM*.so*"]
 
 
@@ -57,8 +58,8 @@ def check_device(device: str) -> None:
     'cuda' needs both torch's CUDA (the tensors, the diffusion model) and Dr.Jit's own CUDA
     backend (the renderer), which loads the driver by itself and can fail where torch works.
     """
-    if device not in VARIANTS:
-        raise InputError.bad_value("device", device, f"one of {', '.join(VARIANTS)}")
+    if device not in DEVICES:
+        raise InputError.bad_value("device", device, f"one of {', '.join(DEVICES)}")
     if device == "cpu":
         return
     import torch

@@ -19,6 +19,7 @@ from typing import NamedTuple
 import tomli_w
 
 from .axes import PRESETS as AXES_PRESETS
+from .backend import DEVICES
 from .errors import InputError
 from .fitting.frame import MESH_FRAMES, UP_AXES
 from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT, PRECISIONS
@@ -32,7 +33,6 @@ LAPLACIANS = ("cotangent", "combinatorial")
 NORMAL_SPACES = ("release", "camera", "world")
 
 
-DEVICES = ("cpu", "cuda")
 
 
 def option(default, flag: str, label: str, help: str, choices: tuple = None, invert: bool = False,

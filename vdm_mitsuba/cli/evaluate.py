@@ -1,6 +1,7 @@
 """``vdm-mitsuba eval``: the paper's quality figures for brush EXRs, printed and saved as JSON + Markdown."""
 from pathlib import Path
 
+from ..backend import DEVICES
 from ..evaluate import SIZE, VIEWS, evaluate, markdown_table, report_paths
 from .args import integer
 
@@ -21,7 +22,7 @@ def add_eval_command(commands) -> None:
     parser.add_argument("--views", type=integer, default=VIEWS,
                         help=f"shaded views per brush for CLIP (default {VIEWS})")
     parser.add_argument("--size", type=integer, default=SIZE, help=f"pixels per view (default {SIZE})")
-    parser.add_argument("--device", choices=["cpu", "cuda"], default="cpu", help="where CLIP runs (default cpu)")
+    parser.add_argument("--device", choices=DEVICES, default="cpu", help="where CLIP runs (default cpu)")
     parser.add_argument("--out", type=Path, default=Path("eval_report"),
                         help="writes REPORT.json and REPORT.md (default eval_report in this folder)")
 

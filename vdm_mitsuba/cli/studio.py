@@ -5,6 +5,7 @@ import sys
 import threading
 from pathlib import Path
 
+from ..backend import DEVICES
 from ..errors import InputError
 from ..wording import Words, named
 from .args import integer
@@ -23,7 +24,7 @@ def add_studio_command(commands) -> None:
     studio.add_argument("--out", type=Path, default=Path("studio"),
                         help="folder of runs and brushes (default ./studio)")
     studio.add_argument("--model", help="the forms' default model (default the CLI's)")
-    studio.add_argument("--device", choices=["cpu", "cuda"], help="the forms' default device (default the CLI's)")
+    studio.add_argument("--device", choices=DEVICES, help="the forms' default device (default the CLI's)")
     studio.add_argument("--clip", default=DEFAULT_CLIP, help="CLIP hub id or local folder for the library's "
                         f"geometry CLIP score, loaded at the first Evaluate, on --device (default {DEFAULT_CLIP})")
     studio.add_argument("--no-clip", dest="clip", action="store_const", const=None,
