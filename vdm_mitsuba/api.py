@@ -194,14 +194,8 @@ def fit_from_config(config: RunConfig, outputs: RunFolder, callback: Callback | 
     route and up axis taken and ``brush.info`` holds ``method``, ``note`` (which route and why),
     ``frame`` (how a mesh's frame was read, one line), ``stretch`` (a bake's worst stretch),
     ``distance`` (mean, max; brush radii) and ``self_intersection`` (fraction of faces).
-    ``threads`` as for ``generate_from_config``.
+    ``threads`` as for ``generate_from_config`` (an optimisation's; a bake uses no torch).
     """
-    with torch_threads(run_threads(outputs, threads)):
-        return _fit(config, outputs, callback, target)
-
-
-def _fit(config: RunConfig, outputs: RunFolder, callback: Callback | None, target) -> Brush:
-    from .fitting.match import FitLoss
     from .fitting.routes import choose_route
     from .fitting.targets import displaced_pixels, load_target
     from .grid import grid_faces, vdm_to_vertices
@@ -218,8 +212,11 @@ def _fit(config: RunConfig, outputs: RunFolder, callback: Callback | None, targe
         if outputs.vdm is not None:
             brush.save(outputs.vdm, half=outputs.half)
     else:
-        loss = FitLoss((target.vertices, target.faces), config.fit, config.render, config.grid.resolution ** 2)
-        brush = run_job(config, loss, outputs, callback)
+        from .fitting.match import FitLoss
+
+        with torch_threads(run_threads(outputs, threads)):
+            loss = FitLoss((target.vertices, target.faces), config.fit, config.render, config.grid.resolution ** 2)
+            brush = run_job(config, loss, outputs, callback)
     vertices, faces = vdm_to_vertices(brush.vdm), grid_faces(config.grid.resolution)
     brush.info.update(method=config.fit.method, note=note, frame=None if target.frame is None else target.frame.line,
                       stretch=stretch,

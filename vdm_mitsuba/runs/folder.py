@@ -8,6 +8,8 @@ continues from it to the same result as an uninterrupted run. A recorded run
 (vdm_mitsuba.runs.recorded) also keeps OUT.status.json (state, iteration, total, pid) and a preview
 OUT.png; ``RunFolder`` names them all.
 """
+from __future__ import annotations  # Schedule and Level are named here, imported where a run needs them
+
 import contextlib
 import dataclasses
 import json
@@ -19,7 +21,7 @@ import threading
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import TYPE_CHECKING, Callable, NamedTuple
 
 import numpy as np
 
@@ -30,8 +32,10 @@ from ..files import atomic_path, check_output_path, write_exr, write_png
 from ..grid import grid_faces, vdm_to_vertices
 from ..initial import initial_vdm, load_mask
 from ..laplacian import mesh_laplacian
-from ..loop import Level, Optimisation, Schedule, coarse_to_fine
 from ..vdm import resample
+
+if TYPE_CHECKING:  # the loop imports torch (1.7 s): only an optimisation needs it, never a bake
+    from ..loop import Level, Schedule
 
 # callback(iteration, loss, brush so far) -> False to stop the run (its checkpoint saved)
 Callback = Callable[[int, float, Brush], object]
@@ -144,6 +148,8 @@ def build_optimisation(config: RunConfig, loss_term) -> Schedule:
     ``optim.coarse_resolution``. Each level has the Laplacian of the initial shape at its own
     resolution, and ``loss_term`` is wrapped by the regularised baseline when
     ``optim.laplacian_reg`` > 0."""
+    from ..loop import Optimisation, Schedule, coarse_to_fine
+
     grid, optim = config.grid, config.optim
 
     def initial_vertices(resolution: int) -> np.ndarray:
