@@ -24,7 +24,9 @@ def generate(tmp_path, tiny_model, *extra, out="brush.exr", prompt=("A horn++ of
 
 
 def test_generate_writes_brush_config_and_snapshots(tmp_path, tiny_model):
-    assert generate(tmp_path, tiny_model, "--iterations", "4", "--snapshot-every", "2") == 0
+    """Into a folder that does not exist yet: the run makes it, its first snapshot before the brush."""
+    assert generate(tmp_path, tiny_model, "--iterations", "4", "--snapshot-every", "2", out="new/brush.exr") == 0
+    tmp_path = tmp_path / "new"
     vdm = read_exr(tmp_path / "brush.exr")
     assert vdm.shape == (16, 16, 3) and np.isfinite(vdm).all() and np.abs(vdm).max() > 0
     assert vdm[0].max() == vdm[-1].max() == vdm[:, 0].max() == vdm[:, -1].max() == 0

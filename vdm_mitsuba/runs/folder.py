@@ -220,7 +220,7 @@ def load_checkpoint(path: Path, run: Schedule, config: RunConfig) -> None:
 
 
 def write_snapshot(folder: Path, run: Schedule) -> None:
-    folder.mkdir(exist_ok=True)
+    folder.mkdir(parents=True, exist_ok=True)  # OUT.exr's own folder is made as needed too
     name = f"iter_{run.iteration:06d}"
     write_exr(folder / f"{name}.exr", run.vdm())
     if run.last_normals is not None:  # the views of the last iteration, side by side
