@@ -19,9 +19,12 @@ _PUBLIC = {
     "Brush": "brush", "Guide": "api", "load_guide": "api", "generate": "api", "fit": "api", "pick": "api",
     "RunConfig": "config", "run_options": "config", "InputError": "errors", "Interrupted": "errors",
     "check_run": "runs.checks", "check_target": "runs.checks", "initial_shape": "initial", "region_mask": "initial",
-    "evaluate": "evaluate",
 }
-__all__ = sorted(_PUBLIC)
+__all__ = sorted([*_PUBLIC, "evaluate"])
+
+# vm.evaluate is the function: its module has the same name, and importing a submodule sets the
+# package's attribute to it, which would hide the function from __getattr__ from then on (no torch here).
+from .evaluate import evaluate  # noqa: E402, F401
 
 
 def __getattr__(name):

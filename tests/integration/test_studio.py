@@ -355,7 +355,7 @@ def test_bad_uploads_and_settings_are_answered_in_the_pages_words_and_make_no_ru
         return lambda: page.set_input_files(f"{selector} input[type=file]", str(path))
 
     for path, expected in ((broken, "broken.exr: expected an OpenEXR image"),
-                           (junk, "junk.png: expected an 8- or 16-bit PNG image"),
+                           (junk, "junk.png: expected a readable PNG image (no PNG signature)"),
                            (wide, "wide.png: expected a square image, got 32x16")):
         answered(expected, upload("#shape-upload", path))  # at upload, before any Generate
         answered(expected, lambda: page.click("#run-generate"))  # and Generate refuses it the same way
