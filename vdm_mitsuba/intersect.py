@@ -54,7 +54,9 @@ def crossing_candidates(v: np.ndarray, f: np.ndarray) -> np.ndarray:
     """
     xy = v[:, :2]
     a, b, c = (xy[f[:, k]] for k in range(3))
-    facing_up = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]) > 0
+    twice_area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    # a face nearly edge-on counts as not facing +Z, whatever the rounding of its area (safe: more candidates)
+    facing_up = twice_area > 1e-9 * (((b - a) ** 2).sum(axis=1) + ((c - a) ** 2).sum(axis=1))
     if not _boundary_is_one_convex_loop(xy, f):
         return np.ones(len(f), bool)
     if facing_up.all():
