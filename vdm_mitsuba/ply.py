@@ -54,9 +54,8 @@ def read_ply(path) -> PlyMesh:
     newline = data.find(b"\n", end)
     endian, elements = parse_header(path, data[:end].decode("latin-1"))
     body = data[newline + 1:] if newline >= 0 else b""
-    read = read_ascii if endian is None else read_binary
-    records = read(path, body, elements, endian)
-    return mesh_of(path, elements, records)
+    records = read_ascii(path, body, elements) if endian is None else read_binary(path, body, elements, endian)
+    return mesh_of(path, records)
 
 
 def parse_header(path: Path, header: str) -> tuple[str | None, list]:
@@ -172,7 +171,7 @@ def _joined(lists: list, prop: Property) -> tuple[np.ndarray, np.ndarray]:
     return _items(np.concatenate(lists) if lists else np.zeros(0), prop), sizes
 
 
-def read_ascii(path: Path, body: bytes, elements: list, endian=None) -> dict:
+def read_ascii(path: Path, body: bytes, elements: list) -> dict:
     """{element name: {property name: values}} of an ascii body (one record a line)."""
     lines = [line for line in body.decode("latin-1").splitlines() if line.strip()]
     records, start = {}, 0
@@ -229,7 +228,7 @@ def _ascii_rows(path: Path, rows: list, element: Element) -> dict:
             else _items(np.concatenate(values[p.name] or [np.zeros(0)]), p) for p in element.properties}
 
 
-def mesh_of(path: Path, elements: list, records: dict) -> PlyMesh:
+def mesh_of(path: Path, records: dict) -> PlyMesh:
     """The vertices, polygons and UVs among a file's records, checked."""
     vertex = records.get("vertex", {})
     if not all(axis in vertex for axis in "xyz"):
