@@ -55,8 +55,8 @@ def test_doctor_tells_the_truth_here(tmp_path):
     assert found[ITEMS[1]]["ok"]
     cuda = found[ITEMS[2]]
     assert not cuda["ok"] and not torch.cuda.is_available()
-    assert cuda["status"] == (f"torch {torch.__version__} is a CPU-only build" if torch.version.cuda is None
-                              else f"torch {torch.__version__} sees no CUDA device")
+    assert cuda["status"] == "no CUDA device is available here"  # the words a run with --device cuda refuses with
+    assert cuda["fix"].startswith("torch here is a CPU-only build" if torch.version.cuda is None else "an NVIDIA GPU")
     assert found[ITEMS[3]] == {"item": ITEMS[3], "ok": False,
                                "status": f"{DEFAULT_MODEL} not in the Hugging Face cache ({tmp_path}/hf/hub)",
                                "fix": "the first generate with network fetches it (5.2 GB, checked by SHA256); "

@@ -10,7 +10,7 @@ import vdm_mitsuba as vm
 from vdm_mitsuba.config import resolve_config
 from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.files import read_exr
-from vdm_mitsuba.runs.folder import DONE, FAILED, INTERRUPTED, QUEUED, RUNNING
+from vdm_mitsuba.runs.folder import DONE, FAILED, INTERRUPTED, QUEUED, RUNNING, RunFolder
 from vdm_mitsuba.studio.runs import RunQueue
 
 SMALL = {"resolution": 16, "render_res": 32, "views": 1}
@@ -56,7 +56,7 @@ def test_stop_and_resume_reach_the_uninterrupted_brush(tmp_path, tiny_model):
         runs.stop(waiting.id)  # queued: it never starts
         assert (waiting.state, waiting.message) == (INTERRUPTED, "stopped before it started")
         wait_for(lambda: long.state == RUNNING and long.iteration > 6)
-        runs.stop(long.id)
+        RunFolder(long.vdm).request_stop()  # as a terminal would: the run folder carries the request
         assert runs.wait(long.id, 60).state == INTERRUPTED
         assert 6 < long.iteration < 400 and long.checkpoint.is_file() and not long.vdm.exists()
         assert runs.resume(long.id).message == "resuming"

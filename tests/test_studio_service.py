@@ -235,3 +235,11 @@ def test_a_3d_view_is_clay_shaded_with_the_axis_marker(tmp_path):
     assert brush[:, 0].max() - brush[:, 0].min() > 0.2  # with contrast between lit and turned-away faces
     for axis, box in zip(AXES, marker, strict=True):  # red +X, green +Y, blue +Z
         assert np.argmax(box[0]) == np.argmax(axis) and np.allclose(box, box[0])
+
+
+def test_a_fits_notes_name_the_page_fields(service, tmp_path):
+    sculpt = write_obj(tmp_path / "sculpt.obj", vdm_to_vertices(spike_vdm(32)), grid_faces(32), grid_uvs(32))
+    run = service.submit_fit(str(sculpt), ShapeRequest(), MaskRequest(), {**SMALL, "snapshot_every": 0,
+                                                                           "half": False, "mesh_frame": "brush"})
+    assert service.runs.wait(run.id, 120).state == DONE, run.message
+    assert "; read as brush space, as it is (Mesh frame = 'brush'); " in run.message, run.message

@@ -52,21 +52,14 @@ def configure_llvm() -> str:
     return found
 
 
-def check_device(device: str) -> None:
-    """Raises a one-line InputError unless ``device`` can run here.
-
-    'cuda' needs both torch's CUDA (the tensors, the diffusion model) and Dr.Jit's own CUDA
-    backend (the renderer), which loads the driver by itself and can fail where torch works.
-    """
-    if device not in DEVICES:
-        raise InputError.bad_value("device", device, f"one of {', '.join(DEVICES)}")
-    if device == "cpu":
-        return
+def cuda_problem() -> str | None:
+    """Why 'cuda' cannot run here, or None: it needs both torch's CUDA (the tensors, the diffusion
+    model) and Dr.Jit's own CUDA backend (the renderer), which loads the driver by itself and can
+    fail where torch works. The one CUDA rule: runs refuse by it, ``doctor`` reports it."""
     import torch
 
     if not torch.cuda.is_available():
-        raise InputError(Words(named("device", device), ": no CUDA device is available here; use ",
-                               hint("device", "cpu")))
+        return "no CUDA device is available here"
     try:  # drjit loads below; a later llvm use in this process (a CPU comparison) must find a safe libLLVM
         configure_llvm()
     except InputError:
@@ -74,9 +67,17 @@ def check_device(device: str) -> None:
     import drjit as dr
 
     if not dr.has_backend(dr.JitBackend.CUDA):
-        raise InputError(Words(named("device", device), ": torch sees a GPU but Dr.Jit's CUDA backend did not "
-                               "start (its driver check failed: libcuda.so missing or too old); use ",
-                               hint("device", "cpu")))
+        return ("torch sees a GPU but Dr.Jit's CUDA backend did not start (its driver check failed: libcuda.so "
+                "missing or too old)")
+    return None
+
+
+def check_device(device: str) -> None:
+    """Raises a one-line InputError unless ``device`` can run here."""
+    if device not in DEVICES:
+        raise InputError.bad_value("device", device, f"one of {', '.join(DEVICES)}")
+    if device == "cuda" and (problem := cuda_problem()) is not None:
+        raise InputError(Words(named("device", device), f": {problem}; use ", hint("device", "cpu")))
 
 
 def mitsuba(device: str = "cpu"):

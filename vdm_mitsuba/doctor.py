@@ -62,21 +62,18 @@ def mitsuba_llvm(item: str) -> Finding:
 
 
 def mitsuba_cuda(item: str) -> Finding:
-    fix = "an NVIDIA GPU with its driver (libcuda.so); --device cpu works without"
     import torch
 
-    if torch.version.cuda is None:
-        return Finding(item, False, f"torch {torch.__version__} is a CPU-only build",
-                       "on a machine with an NVIDIA GPU and driver, a CUDA build of torch (PyPI's Linux "
-                       "wheel); --device cpu works without")
-    if not torch.cuda.is_available():
-        return Finding(item, False, f"torch {torch.__version__} sees no CUDA device", fix)
-    import drjit as dr
+    from .backend import cuda_problem
+
+    problem = cuda_problem()
+    if problem is not None:
+        fix = ("torch here is a CPU-only build: on a machine with an NVIDIA GPU and driver, a CUDA build of torch "
+               "(PyPI's Linux wheel)" if torch.version.cuda is None else
+               "an NVIDIA GPU with an up-to-date driver (libcuda.so)")
+        return Finding(item, False, problem, f"{fix}; --device cpu works without")
     import mitsuba as mi
 
-    if not dr.has_backend(dr.JitBackend.CUDA):
-        return Finding(item, False, f"torch sees {torch.cuda.get_device_name()} but Dr.Jit's CUDA backend did "
-                                    "not start (libcuda.so missing or too old)", "update the NVIDIA driver")
     if "cuda_ad_rgb" not in mi.variants():
         return Finding(item, False, f"Mitsuba {mi.__version__} has no cuda_ad_rgb", "pip install mitsuba==3.9.*")
     return Finding(item, True, f"{torch.cuda.get_device_name()}: torch and Dr.Jit both see it")

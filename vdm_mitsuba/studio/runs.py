@@ -24,11 +24,12 @@ from pathlib import Path
 
 from .. import api
 from ..config import RunConfig
-from ..errors import InputError, Interrupted
+from ..errors import InputError, Interrupted, speaking
 from ..files import atomic_path
 from ..naming import slug
 from ..runs.folder import DONE, ENDED, FAILED, INTERRUPTED, QUEUED, RUNNING, RunFolder
 from ..runs.recorded import recorded_run
+from ..wording import Namer, Words
 
 REQUEST = ("id", "command", "snapshot_every", "half", "title", "route")  # what run.json holds
 
@@ -105,16 +106,17 @@ class Run:
 class RunQueue:
     """The studio's runs, run one at a time in submission order by a worker thread.
 
-    A run is stopped through the API's callback (returning False saves its checkpoint), since
-    signals reach only the main thread; ``shutdown`` stops the running one that way.
+    A running run is stopped as any run is, by its folder's stop file (``RunFolder.request_stop``),
+    so a stop asked for from a terminal stops it too; ``shutdown`` stops the running one that way.
+    ``names``: the door's names of keywords (a ``Namer``), which its notes and messages are worded in.
     """
 
-    def __init__(self, root: Path):
+    def __init__(self, root: Path, names: Namer | None = None):
         self.root = Path(root) / "runs"
+        self.names = names
         self.root.mkdir(parents=True, exist_ok=True)
         self._lock = threading.Condition()
         self._pending: queue.Queue = queue.Queue()
-        self._stop: set[str] = set()
         self._guides: dict = {}
         self.runs: dict[str, Run] = {}
         for folder in sorted(p for p in self.root.iterdir() if (p / "run.json").is_file()):
@@ -158,9 +160,9 @@ class RunQueue:
         """Asks ``run_id`` to stop: a running run saves its checkpoint, a queued one never starts."""
         with self._lock:
             run = self.runs[run_id]
-            if run.state in (QUEUED, RUNNING):
-                self._stop.add(run_id)
-            if run.state == QUEUED:
+            if run.state == RUNNING:
+                run.outputs.request_stop()
+            elif run.state == QUEUED:
                 self._set(run, INTERRUPTED, "stopped before it started")
 
     def resume(self, run_id: str) -> Run:
@@ -169,7 +171,6 @@ class RunQueue:
             run = self.runs[run_id]
             if run.state != INTERRUPTED:
                 raise InputError(f"run {run_id} is {run.state}: only an interrupted run can be resumed")
-            self._stop.discard(run_id)
             run.resume = run.checkpoint.is_file()
             self._set(run, QUEUED, "resuming" if run.resume else "starting over (no checkpoint was saved)")
         self._pending.put(run_id)
@@ -184,7 +185,9 @@ class RunQueue:
     def shutdown(self, timeout: float = 60.0) -> None:
         """Stops the running run (its checkpoint saved) and the worker; queued runs stay queued."""
         with self._lock:
-            self._stop.update(r.id for r in self.runs.values() if r.state == RUNNING)
+            for run in self.runs.values():
+                if run.state == RUNNING:
+                    run.outputs.request_stop()
         self._pending.put(None)
         self._worker.join(timeout)
 
@@ -197,7 +200,7 @@ class RunQueue:
         while (run_id := self._pending.get()) is not None:
             with self._lock:
                 run = self.runs[run_id]
-                if run.state != QUEUED or run_id in self._stop:
+                if run.state != QUEUED:
                     continue
                 self._set(run, RUNNING)
             self._execute(run)
@@ -210,15 +213,16 @@ class RunQueue:
             now = time.monotonic()
             first = (iteration, now) if first is None else first
             run.iteration, run.rate = iteration, (iteration - first[0]) / max(now - first[1], 1e-9)
-            return run.id not in self._stop
 
         try:
             config, outputs = run.config(), dataclasses.replace(run.outputs, resume=run.resume)
             guide = api.cached_guide(config, self._guides) if run.command == "generate" else None
-            brush = recorded_run(run.command, config, outputs, guide, progress)
+            with speaking(self.names):  # the model's notes, as the page names things
+                brush = recorded_run(run.command, config, outputs, guide, progress)
             run.iteration, run.route = brush.info["iteration"], brush.info.get("method", "")
             # a fit says what it did: its route and why, how it read the mesh's frame, how close it came
-            said = [brush.info.get("note"), brush.info.get("frame"), outputs.status().message]
+            said = [line if self.names is None or not isinstance(line, Words) else line.worded(self.names)
+                    for line in (brush.info.get("note"), brush.info.get("frame"), outputs.status().message)]
             with self._lock:
                 self._set(run, DONE, "; ".join(line for line in said if line))
         except Interrupted as stop:
@@ -232,6 +236,3 @@ class RunQueue:
             traceback.print_exc()
             with self._lock:
                 self._set(run, FAILED, f"{type(err).__name__}: {err}")
-        finally:
-            with self._lock:
-                self._stop.discard(run.id)

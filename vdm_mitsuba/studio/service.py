@@ -73,7 +73,7 @@ class StudioService:
         self.out = Path(out).resolve()
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "previews").mkdir(exist_ok=True)
-        self.runs = RunQueue(self.out)
+        self.runs = RunQueue(self.out, page_names)
         self.defaults = {k: v for k, v in (("model", model), ("device", device)) if v is not None}
         self.clip = clip
         self._clips: dict = {}  # loaded at the first Evaluate (api.cached_clip), kept for the next
