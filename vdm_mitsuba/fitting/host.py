@@ -7,8 +7,19 @@ uniform harmonic map of their graph onto it, the ring of vertices at rest held w
 Tutte's embedding gives back a plane's rest positions, this gives back a curved host's, where the
 map onto the flat plane (vdm_mitsuba.fitting.mapping) squeezes them towards the ring by the
 host's slope (measured: 0.016 radii on a sphere of radius 2 r, a brush 0.004 radii off; over the
-host 0.001). The brush normal is stamp's area normal of that host, so the map, the fill and the
-normal are solved in turn until the normal settles.
+host 0.001). The graph knows the rest positions only while the tessellation is the one the dab
+moved: a decimated or remeshed sculpt spreads its vertices by its own shape. How far it is from
+that one shows where the rest positions are known, on the vertices lying on the host; the further,
+the more each vertex is pulled towards its projection onto the host, and the more so the less it
+stands above it (a detail's skirt rested about under where it lies now, by as far as a dab moved
+it sideways), and the brush normal is weighed by area, not by how the vertices crowd. Decimated
+to half, scripts/bench_pick.py's ear (512 px) and real Blender's cap and tube
+(tests/integration/test_pick_blender.py, 128 px) come within 0.0013 / 0.0086, 0.0013 / 0.0087 and
+0.0024 / 0.0095 radii (mean / max) of the dabbed VDM, where they were 0.0062 / 0.026, 0.0025 /
+0.012 and 0.0033 / 0.025. A strong pull undoes a detail that leans (the tube's leaning bump: 0.0073
+at 30 x this one), so the pull is weak, and a remeshed ear stays at 0.0042 / 0.017.
+The brush normal is stamp's area normal of that host, so the map, the fill and the normal are
+solved in turn until the normal settles.
 """
 from typing import Callable, NamedTuple
 
@@ -34,6 +45,14 @@ MAP_SETTLED = 1e-5  # radii: the map has settled when no vertex moves further
 # rest and stays where it lies, the map placing only the others. Tight, because a vertex held
 # loses any sideways move it made: a sheared bump's skirt moves 0.6 x as far sideways as up.
 RESTING = 1e-5
+# The pull of a vertex towards its projection: s x PULL x its area (radii^2) / (t^2 + PULL_FLOOR^2),
+# t its height above the host (radii); per area, so that it weighs as much against the graph's
+# springs whatever the mesh's density. s, from 0 to 1, is how far the graph is from the tessellation
+# the dab moved, as it misplaces the vertices known at rest (RMS, radii): 0 up to GRAPH_TRUSTED (the
+# dab's own tessellations here: grids 1e-7, icospheres 0.003-0.007), 1 from GRAPH_DISTRUSTED (the
+# ear decimated 0.02-0.026; remeshed, 0.010). Its normal is then weighed by area too.
+PULL, PULL_FLOOR = 0.02, 1e-3
+GRAPH_TRUSTED, GRAPH_DISTRUSTED = 0.008, 0.016
 
 
 class Host(NamedTuple):
@@ -64,30 +83,35 @@ def band_samples(band: np.ndarray, ring: np.ndarray, normals: np.ndarray, normal
 
 class RegionMap:
     """The uniform harmonic map of a region's graph onto a height field h over the brush plane, its
-    ring held: the places p (N, 2) minimising the sum over edges of |P(p_i) - P(p_j)|^2, P(p) =
+    ring held and each inner vertex pulled towards a place of its own: the places p (N, 2)
+    minimising the sum over edges of |P(p_i) - P(p_j)|^2 plus the sum of a_i |p_i - q_i|^2, P(p) =
     (p, h(p)), by Gauss-Newton (P linearised at each vertex, P(p + d) = P(p) + J d, J = [I; grad h]),
-    from the map onto the flat plane. Each step solves (I2 x L + G^T L G) d = -(L P_xy + G L P_z)
-    over the inner vertices (L the uniform Laplacian's inner block, G the slopes) by conjugate
-    gradients, preconditioned by L's factor, which is made once."""
+    from the map onto the flat plane. Each step solves (I2 x (L + A) + G^T L G) d = -(L P_xy + G L P_z
+    + A (p - q)) over the inner vertices (L the uniform Laplacian's inner block, A the pulls, G the
+    slopes) by conjugate gradients, preconditioned by the factor of L + A, which is made once."""
 
-    def __init__(self, edges: np.ndarray, ring: np.ndarray):
-        """edges : (E, 2) the region's polygon edges.  ring : (N,) bool the vertices held."""
+    def __init__(self, edges: np.ndarray, ring: np.ndarray, pull: np.ndarray, toward: np.ndarray):
+        """edges : (E, 2) the region's polygon edges.  ring : (N,) bool the vertices held.
+        pull : (N,) a_i, how hard each vertex is pulled towards ``toward`` (N, 2), its q_i."""
+        import scipy.sparse as sp
         from scipy.sparse.linalg import splu
 
         self.ring, self.inner = ring, ~ring
+        self.pull, self.toward = pull[self.inner], toward[self.inner]
         self.laplacian = uniform_laplacian(edges, len(ring))
         rows = self.laplacian[self.inner]
         self.inner_laplacian = rows[:, self.inner].tocsc()
         self.held = rows[:, ring]
-        self.factor = splu(self.inner_laplacian) if self.inner.any() else None  # None: every vertex held
+        pulled = (self.inner_laplacian + sp.diags(self.pull)).tocsc()
+        self.factor = splu(pulled) if self.inner.any() else None  # None: every vertex held
 
     def flat(self, ring_plane: np.ndarray) -> np.ndarray:
         """(N, 2) the map onto the plane itself, the ring at ``ring_plane`` (K, 2): each inner vertex
-        at the mean of its neighbours, L_ii p_i = -L_ib p_b."""
+        at the mean of its neighbours and its own place, weighted, (L_ii + A) p_i = -L_ib p_b + A q_i."""
         plane = np.zeros((len(self.ring), 2))
         plane[self.ring] = ring_plane
         if self.factor is not None:
-            plane[self.inner] = self.factor.solve(-(self.held @ ring_plane))
+            plane[self.inner] = self.factor.solve(self.pull[:, None] * self.toward - self.held @ ring_plane)
         return plane
 
     def onto(self, plane: np.ndarray, ring_height: np.ndarray, fill: HeightFill) -> tuple[np.ndarray, np.ndarray]:
@@ -116,17 +140,26 @@ class RegionMap:
 
         def normal(d):
             d = d.reshape(count, 2)
-            return (laplacian @ d + slope * (laplacian @ (slope * d).sum(axis=1))[:, None]).ravel()
+            return (laplacian @ d + self.pull[:, None] * d
+                    + slope * (laplacian @ (slope * d).sum(axis=1))[:, None]).ravel()
 
         def preconditioner(r):
             return self.factor.solve(r.reshape(count, 2)).ravel()
 
         full = self.laplacian @ np.concatenate([plane, height[:, None]], axis=1)
-        right = -(full[self.inner, :2] + slope * full[self.inner, 2:])
+        right = -(full[self.inner, :2] + slope * full[self.inner, 2:]
+                  + self.pull[:, None] * (plane[self.inner] - self.toward))
         shape = (2 * count, 2 * count)
         step, _ = cg(LinearOperator(shape, normal), right.ravel(), rtol=1e-8, atol=0.0,
                      M=LinearOperator(shape, preconditioner))
         return step.reshape(count, 2)
+
+
+def vertex_areas(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(N,) a third of the area of each vertex's triangles (``faces`` (F, 3) over ``positions`` (N, 3))."""
+    p = positions[faces]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    return np.bincount(faces.ravel(), np.repeat(area / 3, 3), minlength=len(positions))
 
 
 def resting(local: np.ndarray, fill: HeightFill, ring: np.ndarray, edges: np.ndarray, within: float) -> np.ndarray:
@@ -137,6 +170,18 @@ def resting(local: np.ndarray, fill: HeightFill, ring: np.ndarray, edges: np.nda
     near = ring | (np.abs(local[:, 2] - fill.at(local[:, :2])) < within)
     pieces = connected_pieces(len(local), edges, near)
     return near & np.isin(pieces, pieces[ring])
+
+
+def graph_error(local: np.ndarray, fill: HeightFill, ring: np.ndarray, held: np.ndarray, edges: np.ndarray) -> float:
+    """RMS radii by which the graph's map onto the host, the ring held and nothing pulled, misplaces
+    the vertices ``held`` inside it, whose places are known (they lie on the host)."""
+    known = held & ~ring
+    if not known.any():
+        return 0.0
+    count = len(ring)
+    alone = RegionMap(edges, ring, np.zeros(count), np.zeros((count, 2)))
+    plane, _ = alone.onto(alone.flat(local[ring, :2]), local[ring, 2], fill)
+    return float(np.sqrt(((plane[known] - local[known, :2]) ** 2).sum(axis=1).mean()))
 
 
 def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, ring: np.ndarray, band: np.ndarray,
@@ -157,7 +202,8 @@ def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, r
     normal = band_normals.sum(axis=0)
     normal /= np.linalg.norm(normal)
     known = band[band_samples(band, band_ring, band_normals, normal)]
-    quadric, rest = None, None
+    area = vertex_areas(positions, faces)
+    quadric, rest, trust = None, None, None
     for _ in range(ITERATIONS):
         frame = frame_of(normal)
         local, heights = positions @ frame.T, known @ frame.T
@@ -169,7 +215,11 @@ def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, r
         facing = band[band_normals @ normal >= FACING] @ frame.T
         within = max(RESTING, 2 * float(np.quantile(np.abs(facing[:, 2] - fill.at(facing[:, :2])), 0.99)))
         held = resting(local, fill, ring, edges, within)
-        region_map = RegionMap(edges, held)
+        if trust is None:
+            trust = graph_error(local, fill, ring, held, edges)
+            trust = np.clip((trust - GRAPH_TRUSTED) / (GRAPH_DISTRUSTED - GRAPH_TRUSTED), 0.0, 1.0)
+        lift = local[:, 2] - fill.at(local[:, :2])
+        region_map = RegionMap(edges, held, trust * PULL * area / (lift ** 2 + PULL_FLOOR ** 2), local[:, :2])
         start = region_map.flat(local[held, :2]) if rest is None else rest @ frame[:2].T  # the last frame's, turned
         start[held] = local[held, :2]
         plane, height = region_map.onto(start, local[held, 2], fill)
@@ -177,7 +227,11 @@ def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, r
         height[lying] = fill.at(plane[lying])
         rest = np.concatenate([plane, height[:, None]], axis=1) @ frame  # back in the file's axes
         rest[ring] = positions[ring]
-        settled = area_normal(rest, vertex_normals(rest, faces), np.zeros(3), 1.0)
+        # stamp's normal sums vertex normals, so it leans towards where vertices crowd: as the dab's
+        # tessellation did where the graph is trusted, as an even one would where it is not
+        even = vertex_areas(rest, faces)
+        weights = (1 - trust) + trust * even / even.mean()
+        settled = area_normal(rest, vertex_normals(rest, faces) * weights[:, None], np.zeros(3), 1.0)
         if settled is None:
             raise InputError(Words(bare("radius"), f": no vertex of the host within {NORMAL_RADIUS_FACTOR:g} x the "
                                    "radius of the centre to take the brush normal from; expected a larger radius"))
