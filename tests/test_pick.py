@@ -220,21 +220,23 @@ def test_a_view_orbited_anywhere_is_a_pair_of_screen_axes():
 def test_pick_config_repeats_the_brush_bit_for_bit_in_a_fresh_process(tmp_path, capsys):
     sculpt, faces, at = off_axis_sculpt()
     write_mesh(tmp_path / "sculpt.ply", sculpt, faces)
+    out = tmp_path / "brushes" / "brush.exr"  # a folder not made yet
     code = main(["pick", str(tmp_path / "sculpt.ply"), "--at", *map(str, at), "--radius", "1", "--resolution", "32",
-                 "--out", str(tmp_path / "brush.exr")])
+                 "--out", str(out)])
     lines = capsys.readouterr().out.splitlines()
     assert code == 0 and len(lines) == 3, lines
     assert lines[0].startswith(f"{tmp_path / 'sculpt.ply'}: centre (1.372, 0, 3.757), normal (0.34")
     assert lines[0].endswith(", Y (0, 1, 0) in the file's axes (Z up, view top), 1 radius = 1 unit")
     assert lines[1].startswith("host at rest: estimated from the surface around the region, 0.1")
-    assert "the map's worst stretch" in lines[1] and "distance of the baked brush to the region: mean" in lines[2]
-    assert {p.name for p in tmp_path.iterdir()} == {"sculpt.ply", "brush.exr", "brush.toml", "brush.png",
-                                                    "brush.status.json"}
-    status = json.loads((tmp_path / "brush.status.json").read_text())  # what a client of the run folder reads
+    assert "the map's worst stretch" in lines[1]
+    assert lines[2].startswith(f"wrote {out}, {out.with_suffix('.toml')} and {out.with_suffix('.png')} (made the "
+                               f"folder {out.parent}); distance of the baked brush to the region: mean "), lines[2]
+    assert {p.name for p in out.parent.iterdir()} == {"brush.exr", "brush.toml", "brush.png", "brush.status.json"}
+    status = json.loads((out.parent / "brush.status.json").read_text())  # what a client of the run folder reads
     assert status["state"] == "done" and status["message"].startswith("distance of the baked brush to the region")
-    subprocess.run([sys.executable, "-m", "vdm_mitsuba.cli", "pick", "--config", str(tmp_path / "brush.toml"),
+    subprocess.run([sys.executable, "-m", "vdm_mitsuba.cli", "pick", "--config", str(out.with_suffix(".toml")),
                     "--out", str(tmp_path / "again.exr"), "--quiet"], check=True, capture_output=True)
-    assert (tmp_path / "again.exr").read_bytes() == (tmp_path / "brush.exr").read_bytes()
+    assert (tmp_path / "again.exr").read_bytes() == out.read_bytes()
 
 
 def test_arrays_given_with_out_are_written_beside_it_so_its_toml_repeats_the_pick(tmp_path):

@@ -1,7 +1,7 @@
 """What every command shares: argparse types from the run options, counts and numbers."""
 import argparse
 
-from ..config import RunOption
+from ..config import RunOption, run_options
 from ..errors import InputError
 
 
@@ -30,6 +30,12 @@ def number(text: str) -> float:
         return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def given_options(args, command: str) -> dict:
+    """The run options of ``command`` that the command line gave (their flags default to absent), by keyword."""
+    keywords = {option.keyword for option in run_options(command)}
+    return {key: value for key, value in vars(args).items() if key in keywords}
 
 
 def made_folder(folder) -> str:

@@ -4,7 +4,8 @@ import argparse
 from pathlib import Path
 
 from ..config import run_options
-from .args import number, option_type
+from ..files import new_folder
+from .args import given_options, made_folder, number, option_type
 
 
 def add_pick_command(commands) -> None:
@@ -33,9 +34,8 @@ def add_pick_command(commands) -> None:
 def run_pick(args) -> int:
     from ..api import pick
 
-    keywords = {option.keyword for option in run_options("pick")}
-    given = {key: value for key, value in vars(args).items() if key in keywords}
-    brush = pick(args.mesh, config=args.config, out=args.out, half=args.half, **given)
+    made = new_folder(args.out)
+    brush = pick(args.mesh, config=args.config, out=args.out, half=args.half, **given_options(args, "pick"))
     if args.quiet:
         return 0
     info, distance = brush.info, brush.info["distance"]
@@ -45,8 +45,8 @@ def run_pick(args) -> int:
     print(f"host at rest: {host}, {info['sag']:.3g} radii from the brush plane at most over the region; "
           f"the map's worst stretch {info['stretch']:.3g}x")
     out = args.out
-    print(f"wrote {out}, {out.with_suffix('.toml')} and {out.with_suffix('.png')}; distance of the baked brush to "
-          f"the region: mean {distance['mean']:.4g}, max {distance['max']:.4g} brush radii")
+    print(f"wrote {out}, {out.with_suffix('.toml')} and {out.with_suffix('.png')}{made_folder(made)}; distance of "
+          f"the baked brush to the region: mean {distance['mean']:.4g}, max {distance['max']:.4g} brush radii")
     return 0
 
 

@@ -7,7 +7,7 @@ from ..config import SNAPSHOT_EVERY, run_options
 from ..errors import spoken
 from ..files import new_folder
 from ..progress import ProgressBar
-from .args import integer, made_folder, option_type
+from .args import given_options, integer, made_folder, option_type
 
 
 def add_run_settings(parser, command: str):
@@ -54,9 +54,8 @@ def add_run_commands(commands) -> None:
 def run_settings(args, command: str) -> dict:
     """The API keywords of what ``add_run_settings`` read: config, half, snapshot_every and the
     run options given."""
-    keywords = {option.keyword for option in run_options(command)}
-    given = {key: value for key, value in vars(args).items() if key in keywords}
-    return {"config": args.config, "half": args.half, "snapshot_every": args.snapshot_every, **given}
+    return {"config": args.config, "half": args.half, "snapshot_every": args.snapshot_every,
+            **given_options(args, command)}
 
 
 def _api_arguments(args, command: str) -> dict:
