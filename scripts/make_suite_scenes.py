@@ -99,7 +99,7 @@ def main(argv=None) -> int:
     for name, axes in MASKS.items():
         write_png(SUITE / f"{name}_mask.png", ellipse_mask(*axes))
     if args.preview:
-        from vdm_mitsuba.evaluate import shaded_renders
+        from vdm_mitsuba.evaluation import shaded_renders
         from vdm_mitsuba.initial import spike_vdm
         from vdm_mitsuba.preview import contact_sheet
 

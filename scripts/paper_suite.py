@@ -85,7 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run(args) -> int:
     from vdm_mitsuba.backend import check_device
-    from vdm_mitsuba.evaluate import clip_text, markdown_table, write_report
+    from vdm_mitsuba.evaluation import clip_text, markdown_table, write_report
     from vdm_mitsuba.files import write_png
     from vdm_mitsuba.preview import contact_sheet
     from vdm_mitsuba.progress import BrushBars
@@ -134,7 +134,7 @@ def run(args) -> int:
 
 def score(exr: Path, prompt: str, clip, size: int) -> dict:
     """``eval``'s CLIP figures of brush ``exr`` (12 shaded views of ``size`` pixels), or why there are none."""
-    from vdm_mitsuba.evaluate import VIEWS, clip_figures, shaded_renders
+    from vdm_mitsuba.evaluation import VIEWS, clip_figures, shaded_renders
     from vdm_mitsuba.files import read_exr
 
     renders = shaded_renders(read_exr(exr), VIEWS, size) if clip is not None else None

@@ -25,7 +25,7 @@ import torch
 
 # Feeds the optimisers a synthetic loss term with controlled noise: below the public API, by design.
 from vdm_mitsuba.config import GridConfig, OptimConfig, RenderConfig, RunConfig
-from vdm_mitsuba.evaluate import geometry_figures
+from vdm_mitsuba.evaluation import geometry_figures
 from vdm_mitsuba.runs.folder import build_optimisation
 from vdm_mitsuba.step import Step
 

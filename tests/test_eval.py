@@ -9,7 +9,7 @@ from vdm_mitsuba.brush import Brush
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.clip import tiny_clip
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.evaluate import clip_text, evaluate, evaluate_vdm
+from vdm_mitsuba.evaluation import clip_text, evaluate, evaluate_vdm
 from vdm_mitsuba.initial import spike_vdm
 
 REPO = Path(__file__).resolve().parents[1]

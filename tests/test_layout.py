@@ -15,3 +15,17 @@ def test_circles_are_found_where_there_are_some():
 
 def test_the_package_has_no_import_circle():
     assert package_circles() == []
+
+
+def test_no_module_of_the_package_is_named_as_one_of_its_public_names():
+    """Importing vdm_mitsuba.X sets the package's attribute X to the module, which would hide a
+    public X served by the package's __getattr__ (vm.evaluate was the module after the first import)."""
+    import pkgutil
+
+    import vdm_mitsuba as vm
+
+    modules = {info.name for info in pkgutil.iter_modules(vm.__path__)}
+    assert modules & set(vm.__all__) == set()
+    import vdm_mitsuba.evaluation  # the module of vm.evaluate, imported: the function stays
+
+    assert callable(vm.evaluate) and vm.evaluate.__module__ == "vdm_mitsuba.evaluation"

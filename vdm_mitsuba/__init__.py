@@ -10,21 +10,20 @@ The public names are listed in ``__all__`` (docs/api.md). Pipeline, one module p
 (conventions) -> initial (shapes, masks) -> grid (mesh) -> render (Mitsuba normals) -> loss
 terms (step, fit, guidance) -> sobolev + adam -> loop -> runs (the run folder) -> api; fitting
 (targets, routes, bakes), blender (brush assets, the extension); files, export, preview, stamp and
-evaluate for finished brushes.
+evaluation for finished brushes.
 """
 __version__ = "0.1.0"
 
 # Imported on first use, so ``vdm-mitsuba --help`` and light scripts need not load torch or Mitsuba.
 _PUBLIC = {
     "Brush": "brush", "Guide": "api", "load_guide": "api", "generate": "api", "fit": "api", "pick": "api",
-    "RunConfig": "config", "run_options": "config", "InputError": "errors", "Interrupted": "errors",
-    "check_run": "runs.checks", "check_target": "runs.checks", "initial_shape": "initial", "region_mask": "initial",
+    "evaluate": "evaluation", "RunConfig": "config", "run_options": "config", "InputError": "errors",
+    "Interrupted": "errors", "check_run": "runs.checks", "check_target": "runs.checks",
+    "initial_shape": "initial", "region_mask": "initial",
 }
-__all__ = sorted([*_PUBLIC, "evaluate"])
-
-# vm.evaluate is the function: its module has the same name, and importing a submodule sets the
-# package's attribute to it, which would hide the function from __getattr__ from then on (no torch here).
-from .evaluate import evaluate  # noqa: E402, F401
+# No module is named as a public name: importing a submodule sets the package's attribute of its
+# name, which would hide that name's __getattr__ from then on (tests/test_layout.py).
+__all__ = sorted(_PUBLIC)
 
 
 def __getattr__(name):

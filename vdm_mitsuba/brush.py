@@ -13,7 +13,7 @@ import numpy as np
 from . import axes as axis_presets
 from .config import RunConfig
 from .errors import InputError
-from .evaluate import SIZE, VIEWS
+from .evaluation import SIZE, VIEWS
 from .files import atomic_path, check_output_path, read_exr, write_exr
 from .preview import check_counts
 from .vdm import check_vdm
@@ -180,7 +180,7 @@ class Brush:
         """The ``eval`` figures: self-intersection, flipped faces, ranges, border and, when ``clip``
         is given (a CLIP hub id or folder, or a loaded vdm_mitsuba.clip.Clip) and there is a prompt
         (``prompt``, else the brush's own), the geometry CLIP score of ``views`` shaded renders."""
-        from .evaluate import clip_text, evaluate_vdm
+        from .evaluation import clip_text, evaluate_vdm
 
         prompt = prompt if prompt is not None else self.prompt
         if prompt is not None and not prompt.strip():

@@ -27,7 +27,7 @@ from vdm_mitsuba.blender.library import (
     write_library,
 )
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.evaluate import shaded_renders
+from vdm_mitsuba.evaluation import shaded_renders
 from vdm_mitsuba.export import export_brush
 from vdm_mitsuba.files import read_exr, write_exr
 from vdm_mitsuba.initial import spike_vdm

@@ -177,7 +177,7 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
     absolute path) is updated under its own name; a new brush whose name is taken gets Blender's
     next free one (``horn.001``): no brush replaces another.
     """
-    from ..evaluate import brush_prompt, shaded_renders
+    from ..evaluation import brush_prompt, shaded_renders
     from ..export import export_brush
 
     out = check_output_path(out)

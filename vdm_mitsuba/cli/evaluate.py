@@ -2,7 +2,7 @@
 from pathlib import Path
 
 from ..backend import DEVICES
-from ..evaluate import SIZE, VIEWS, evaluate, markdown_table, report_paths
+from ..evaluation import SIZE, VIEWS, evaluate, markdown_table, report_paths
 from .args import integer
 
 

@@ -60,7 +60,7 @@ def entry_configs(entries: list[Entry], config=None, **options) -> list[RunConfi
 
 def brush_row(entry: Entry, exr: Path, seconds: float | None) -> dict:
     """The results row of finished brush ``exr``: ``eval``'s figures (no CLIP score), its seconds."""
-    from ..evaluate import evaluate_vdm
+    from ..evaluation import evaluate_vdm
     from ..files import read_exr
 
     figures = evaluate_vdm(read_exr(exr), entry.prompt, None, note="not scored: vdm-mitsuba eval --clip")
@@ -84,7 +84,7 @@ class Results:
                                  "move it away to rebuild it from the brushes") from None
 
     def add(self, row: dict) -> None:
-        from ..evaluate import markdown_table, write_report
+        from ..evaluation import markdown_table, write_report
 
         self.rows[row["brush"]] = row
         rows = sorted(self.rows.values(), key=lambda r: self.order[r["brush"]])
