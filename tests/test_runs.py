@@ -51,14 +51,14 @@ def test_runs_finish_in_order_as_the_api_makes_them(tmp_path, tiny_model):
 def test_stop_and_resume_reach_the_uninterrupted_brush(tmp_path, tiny_model):
     runs = RunQueue(tmp_path)
     try:
-        long = submit(runs, "a long run", tiny_model, snapshot_every=5, iterations=400)
+        long = submit(runs, "a long run", tiny_model, snapshot_every=5, iterations=100)  # stopped past 6
         waiting = submit(runs, "waits its turn", tiny_model, iterations=2)
         runs.stop(waiting.id)  # queued: it never starts
         assert (waiting.state, waiting.message) == (INTERRUPTED, "stopped before it started")
         wait_for(lambda: long.state == RUNNING and long.iteration > 6)
         RunFolder(long.vdm).request_stop()  # as a terminal would: the run folder carries the request
         assert runs.wait(long.id, 60).state == INTERRUPTED
-        assert 6 < long.iteration < 400 and long.checkpoint.is_file() and not long.vdm.exists()
+        assert 6 < long.iteration < 100 and long.checkpoint.is_file() and not long.vdm.exists()
         assert runs.resume(long.id).message == "resuming"
         assert runs.resume(waiting.id).message == "starting over (no checkpoint was saved)"
         assert runs.wait(long.id, 600).state == DONE and runs.wait(waiting.id, 120).state == DONE

@@ -295,6 +295,14 @@ def main(spec_path):
     drive(operators, stopped)
     between.update(state=stopped.state, message=stopped.message, step=stopped.step, folder=stopped.folder.name)
 
+    # 11. a run whose Blender never saw it end (killed mid-run: nothing asked it to stop): its first
+    # command goes on alone, and the next Blender starts the one left (generate, then export)
+    orphan = report["orphan"] = attempt(ops.brush_from_text, prompt="A knot of wood", model=spec["model"],
+                                        **dict(TINY, iterations=20))
+    run = operators.latest()
+    operators.RUNS.remove(run)  # this Blender forgets it, as a killed one does
+    orphan.update(folder=run.folder.name, step=run.step, commands=[step[0] for step in run.steps])
+
     report["runs"] = sorted(p.name for p in runs_folder().iterdir())
     report["runs_folder"] = str(runs_folder())
     np.savez(out / "arrays.npz", **arrays)
@@ -304,7 +312,8 @@ def main(spec_path):
 
 def restarted(spec_path):
     """A second Blender on the same user folder and runs folder: the runs of the first are listed
-    again; the one running when it quit is resumed to its end, the stopped import cleared."""
+    again; the one running when it quit is resumed to its end, the stopped import cleared, the one
+    it forgot finished."""
     spec = json.loads(Path(spec_path).read_text())
     out = Path(spec["out"])
     first = json.loads((out / "report.json").read_text())
@@ -322,6 +331,12 @@ def restarted(spec_path):
                              brush=bpy.data.brushes["A dragon scale surface"]["vdm_mitsuba_source"])
     report["cleared"] = attempt(ops.clear, folder=first["between"]["folder"])
     report["cleared"]["gone"] = not (runs_folder() / first["between"]["folder"]).exists()
+    orphan = runs[first["orphan"]["folder"]]
+    report["orphan"] = {"listed": report["listed"][orphan.folder.name]}
+    drive(operators, orphan)
+    brush = bpy.data.brushes.get("A knot of wood")
+    report["orphan"].update(state=orphan.state, message=orphan.message, step=orphan.step, exr=str(orphan.output(0)),
+                            brush=brush["vdm_mitsuba_source"] if brush is not None else None)
     report["runs"] = sorted(p.name for p in runs_folder().iterdir())
     (out / "restarted.json").write_text(json.dumps(report, indent=1))
 

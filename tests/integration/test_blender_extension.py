@@ -296,7 +296,18 @@ def test_a_run_stopped_between_its_commands_is_cleared(extension):
     assert again["cleared"]["result"] == ["FINISHED"] and again["cleared"]["gone"]
     # the run folders left: one per brush made (the twice-brushed sculpt's two and the re-import, the
     # selection's two included), none for checks, failures or the cleared run
-    assert len(extension["report"]["runs"]) == 11 and len(again["runs"]) == 10
+    assert len(extension["report"]["runs"]) == 12 and len(again["runs"]) == 11
+
+
+def test_a_run_its_blender_never_saw_end_is_finished_by_the_next(extension):
+    """A Blender killed mid-run leaves its command going; the next one lists the run, sees that
+    command end by its status file, starts the command left with the executable its Preferences
+    name, and makes the brush."""
+    first, again = extension["report"]["orphan"], extension["restarted"]["orphan"]
+    assert first["result"] == ["FINISHED"] and first["step"] == 0 and first["commands"] == ["generate", "export"]
+    assert again["listed"] == "running"
+    assert (again["state"], again["message"], again["step"]) == ("done", "", 1)
+    assert again["brush"] == again["exr"] and read_exr(again["exr"]).shape == (32, 32, 3)
 
 
 def test_panel_offers_every_way_to_a_brush_and_the_run(extension):

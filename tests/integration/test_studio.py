@@ -490,7 +490,7 @@ def test_sigterm_keeps_the_checkpoint_and_a_restart_offers_resume(tiny_model, br
     out, missing = tmp_path / "out", tmp_path / "no-clip-here"  # a CLIP that is not there
     server = Server(out, tiny_model, missing, free_port())
     try:
-        Client(server.url, verbose=False).submit("a horn", iterations=150, snapshot_every=0, api_name="/generate",
+        Client(server.url, verbose=False).submit("a horn", iterations=60, snapshot_every=0, api_name="/generate",
                                                  **SMALL)
         end = time.monotonic() + 60
         while not list(out.glob("runs/*/brush.status.json")) or json.loads(
