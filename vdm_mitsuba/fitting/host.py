@@ -26,6 +26,8 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from ..errors import InputError
+from ..meshes import connected_pieces
+from ..metrics import face_normals
 from ..stamp import NORMAL_RADIUS_FACTOR, area_normal, vertex_normals
 from ..wording import Words, bare
 from .bake import UVError, signed_areas
@@ -157,18 +159,15 @@ class RegionMap:
 
 def vertex_areas(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(N,) a third of the area of each vertex's triangles (``faces`` (F, 3) over ``positions`` (N, 3))."""
-    p = positions[faces]
-    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    area = 0.5 * np.linalg.norm(face_normals(positions, faces), axis=1)
     return np.bincount(faces.ravel(), np.repeat(area / 3, 3), minlength=len(positions))
 
 
-def resting(local: np.ndarray, fill: HeightFill, ring: np.ndarray, edges: np.ndarray, within: float) -> np.ndarray:
-    """(N,) bool the region's vertices at rest: the ring, and those ``within`` of the host's
-    heights (``local`` (N, 3) in the brush frame) joined to the ring through such vertices."""
-    from ..meshes import connected_pieces
-
-    near = ring | (np.abs(local[:, 2] - fill.at(local[:, :2])) < within)
-    pieces = connected_pieces(len(local), edges, near)
+def resting(lift: np.ndarray, ring: np.ndarray, edges: np.ndarray, within: float) -> np.ndarray:
+    """(N,) bool the region's vertices at rest: the ring, and those ``within`` of the host (``lift``
+    (N,) their heights above it) joined to the ring through such vertices."""
+    near = ring | (np.abs(lift) < within)
+    pieces = connected_pieces(len(lift), edges, near)
     return near & np.isin(pieces, pieces[ring])
 
 
@@ -214,11 +213,11 @@ def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, r
         # fill by what the new tessellation cut off), and no closer than RESTING
         facing = band[band_normals @ normal >= FACING] @ frame.T
         within = max(RESTING, 2 * float(np.quantile(np.abs(facing[:, 2] - fill.at(facing[:, :2])), 0.99)))
-        held = resting(local, fill, ring, edges, within)
+        lift = local[:, 2] - fill.at(local[:, :2])
+        held = resting(lift, ring, edges, within)
         if trust is None:
             trust = graph_error(local, fill, ring, held, edges)
             trust = np.clip((trust - GRAPH_TRUSTED) / (GRAPH_DISTRUSTED - GRAPH_TRUSTED), 0.0, 1.0)
-        lift = local[:, 2] - fill.at(local[:, :2])
         region_map = RegionMap(edges, held, trust * PULL * area / (lift ** 2 + PULL_FLOOR ** 2), local[:, :2])
         start = region_map.flat(local[held, :2]) if rest is None else rest @ frame[:2].T  # the last frame's, turned
         start[held] = local[held, :2]

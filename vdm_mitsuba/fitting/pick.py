@@ -25,7 +25,18 @@ import numpy as np
 
 from ..config import PickConfig, view_vectors
 from ..errors import InputError
-from ..meshes import MeshFile, connected_pieces, edge_counts, mesh_from_arrays, read_mesh_file, triangle_edges, weld
+from ..grid import grid_faces, vdm_to_vertices
+from ..meshes import (
+    REPORT_SAMPLES,
+    MeshFile,
+    connected_pieces,
+    edge_counts,
+    mesh_from_arrays,
+    read_mesh_file,
+    symmetric_surface_distance,
+    triangle_edges,
+    weld,
+)
 from ..stamp import NORMAL_RADIUS_FACTOR, VIEWS, area_normal, brush_frame, vertex_normals
 from ..vdm import zero_border
 from ..wording import Words, bare, hint, named, setting
@@ -278,8 +289,6 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
     """The brush of ``config``'s pick from ``inputs`` (``read_inputs``). Raises InputError (one line
     naming the input) for a region that is not a disk, one that reaches the mesh's border without
     a base, and a host that folds over the brush plane within it."""
-    from ..meshes import REPORT_SAMPLES, symmetric_surface_distance
-
     centre, radius = np.asarray(config.at, np.float64), float(config.radius)
     mesh, base = inputs.mesh, inputs.base
     # 1. welded as the mesh at rest is (its seams coincide there), positions in radii from the centre
@@ -328,8 +337,6 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
         raise InputError(fold) from None
     vdm = zero_border(points_to_vdm(pixel, surface, config.resolution))
     # 5. the report
-    from ..grid import grid_faces, vdm_to_vertices
-
     covered = np.zeros(config.resolution ** 2, bool)
     covered[pixel] = True
     distance = symmetric_surface_distance((vdm_to_vertices(vdm), grid_faces(config.resolution)),

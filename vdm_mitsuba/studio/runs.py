@@ -24,12 +24,12 @@ from pathlib import Path
 
 from .. import api
 from ..config import RunConfig
-from ..errors import InputError, Interrupted, speaking
+from ..errors import InputError, Interrupted, speaking, spoken
 from ..files import atomic_path
 from ..naming import slug
 from ..runs.folder import DONE, ENDED, FAILED, INTERRUPTED, QUEUED, RUNNING, RunFolder
 from ..runs.recorded import recorded_run
-from ..wording import Namer, Words
+from ..wording import Namer
 
 REQUEST = ("id", "command", "snapshot_every", "half", "title", "route")  # what run.json holds
 
@@ -217,14 +217,14 @@ class RunQueue:
         try:
             config, outputs = run.config(), dataclasses.replace(run.outputs, resume=run.resume)
             guide = api.cached_guide(config, self._guides) if run.command == "generate" else None
-            with speaking(self.names):  # the model's notes, as the page names things
+            with speaking(self.names):  # the model's notes and a fit's, as the page names things
                 brush = recorded_run(run.command, config, outputs, guide, progress)
+                # a fit says what it did: its route and why, how it read the mesh's frame, how close it came
+                said = [spoken(line) for line in (brush.info.get("note"), brush.info.get("frame"),
+                                                  outputs.status().message) if line]
             run.iteration, run.route = brush.info["iteration"], brush.info.get("method", "")
-            # a fit says what it did: its route and why, how it read the mesh's frame, how close it came
-            said = [line if self.names is None or not isinstance(line, Words) else line.worded(self.names)
-                    for line in (brush.info.get("note"), brush.info.get("frame"), outputs.status().message)]
             with self._lock:
-                self._set(run, DONE, "; ".join(line for line in said if line))
+                self._set(run, DONE, "; ".join(said))
         except Interrupted as stop:
             run.iteration = stop.iteration
             with self._lock:
