@@ -59,6 +59,7 @@ def test_stop_and_resume_reach_the_uninterrupted_brush(tmp_path, tiny_model):
         RunFolder(long.vdm).request_stop()  # as a terminal would: the run folder carries the request
         assert runs.wait(long.id, 60).state == INTERRUPTED
         assert 6 < long.iteration < 100 and long.checkpoint.is_file() and not long.vdm.exists()
+        RunFolder(long.vdm).request_stop()  # asked again after it stopped: Resume answers it, as the add-on does
         assert runs.resume(long.id).message == "resuming"
         assert runs.resume(waiting.id).message == "starting over (no checkpoint was saved)"
         assert runs.wait(long.id, 600).state == DONE and runs.wait(waiting.id, 120).state == DONE

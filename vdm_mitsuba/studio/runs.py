@@ -171,6 +171,7 @@ class RunQueue:
             run = self.runs[run_id]
             if run.state != INTERRUPTED:
                 raise InputError(f"run {run_id} is {run.state}: only an interrupted run can be resumed")
+            run.outputs.clear_stop()  # a stop asked for before (then the studio was killed, say) is answered
             run.resume = run.checkpoint.is_file()
             self._set(run, QUEUED, "resuming" if run.resume else "starting over (no checkpoint was saved)")
         self._pending.put(run_id)
