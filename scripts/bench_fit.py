@@ -43,7 +43,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from make_scenes import SHAPES, claw, ear, hook, remeshed_mesh, shape_mesh, shape_vdm
 
 import vdm_mitsuba as vm
-from vdm_mitsuba.files import read_exr
+from vdm_mitsuba.exchange.images import read_exr
+from vdm_mitsuba.exchange.meshes import read_mesh, write_ply
 
 # The scores below need the grid mesh, the distance measure, the target as fit reads it and the
 # maps fit does not use, which the public API does not expose.
@@ -52,7 +53,7 @@ from vdm_mitsuba.fitting.mapping import worst_stretch
 from vdm_mitsuba.fitting.routes import computed_map
 from vdm_mitsuba.fitting.targets import load_target
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
-from vdm_mitsuba.meshes import read_mesh, symmetric_surface_distance, write_ply
+from vdm_mitsuba.meshes import symmetric_surface_distance
 from vdm_mitsuba.metrics import self_intersection_ratio
 from vdm_mitsuba.vdm import resample, zero_border
 

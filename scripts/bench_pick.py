@@ -38,12 +38,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from make_scenes import ear
 
 import vdm_mitsuba as vm
+from vdm_mitsuba.exchange.meshes import write_ply
 
 # The scores need the grid mesh, the distance measure and Blender's dab, which the API's brushes
 # reach only through files.
 from vdm_mitsuba.fitting.targets import displaced_pixels
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
-from vdm_mitsuba.meshes import symmetric_surface_distance, write_ply
+from vdm_mitsuba.meshes import symmetric_surface_distance
 from vdm_mitsuba.stamp import Dab, stamp
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vdm_mitsuba.files import read_exr
+from vdm_mitsuba.exchange.images import read_exr
 
 REPO = Path(__file__).resolve().parent.parent
 SMALL = ["--resolution", "32", "--render-res", "64", "--views", "1", "--quiet"]

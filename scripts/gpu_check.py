@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vdm_mitsuba.guidance.defaults import PRECISIONS
+from vdm_mitsuba.diffusion import PRECISIONS
 
 REPO = Path(__file__).resolve().parent.parent
 PAPER_MINUTES = 40.0  # 10,000 iterations on one RTX 4090 (paper)

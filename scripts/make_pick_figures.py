@@ -21,8 +21,8 @@ from bench_pick import DOWN, SPHERE, cap
 from make_scenes import ear
 
 import vdm_mitsuba as vm
-from vdm_mitsuba.files import write_png
-from vdm_mitsuba.meshes import write_ply
+from vdm_mitsuba.exchange.images import write_png
+from vdm_mitsuba.exchange.meshes import write_ply
 from vdm_mitsuba.preview import contact_sheet, shaded_views
 from vdm_mitsuba.stamp import Dab, stamp
 

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 # Builds example targets from the VDM convention's own helpers (pixel positions, grid mesh, PLY writer).
-from vdm_mitsuba.files import write_exr
+from vdm_mitsuba.exchange.images import write_exr
+from vdm_mitsuba.exchange.meshes import write_ply
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
-from vdm_mitsuba.meshes import write_ply
 from vdm_mitsuba.vdm import pixel_positions, zero_border
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 # Builds the suite's initial shapes and masks from the VDM convention's own helpers.
-from vdm_mitsuba.files import write_exr, write_png
+from vdm_mitsuba.exchange.images import write_exr, write_png
 from vdm_mitsuba.vdm import pixel_positions, zero_border
 
 SUITE = Path(__file__).resolve().parent.parent / "scenes" / "suite"
@@ -99,9 +99,8 @@ def main(argv=None) -> int:
     for name, axes in MASKS.items():
         write_png(SUITE / f"{name}_mask.png", ellipse_mask(*axes))
     if args.preview:
-        from vdm_mitsuba.evaluation import shaded_renders
         from vdm_mitsuba.initial import spike_vdm
-        from vdm_mitsuba.preview import contact_sheet
+        from vdm_mitsuba.preview import contact_sheet, shaded_renders
 
         tiles = []  # per category: the initial shape seen from 30 degrees round the -Y side, then its mask
         for name in "abcdef":

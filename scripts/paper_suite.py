@@ -9,7 +9,7 @@ ending in " (a)" .. " (f)" is a geometric structure on that base mesh, any other
   geometric structures the category's initial shape and region mask from scenes/suite/
                        (scripts/make_suite_scenes.py; d is the built-in spike), mask held
                        for the whole run (mask_ratio 1, the paper's setting)
-Each line becomes a batch entry with those as its overrides (vdm_mitsuba.runs.batch), named
+Each line becomes a batch entry with those as its overrides (vdm_mitsuba.jobs.batch), named
 NN_prompt_words, and the batch makes the brushes in OUT/brushes (EXR, TOML, preview PNG and the
 batch's own table): here one after another with the model loaded once, or with --ray on a Ray
 cluster. Rerunning the same command keeps finished brushes and continues an interrupted one
@@ -28,9 +28,9 @@ import numpy as np
 
 from vdm_mitsuba.config import run_options
 from vdm_mitsuba.errors import InputError, exit_status
+from vdm_mitsuba.jobs.batch import entry_configs, run_batch
+from vdm_mitsuba.jobs.prompt_file import parse_prompts, read_lines
 from vdm_mitsuba.progress import quiet_libraries
-from vdm_mitsuba.runs.batch import entry_configs, run_batch
-from vdm_mitsuba.runs.prompt_file import parse_prompts, read_lines
 from vdm_mitsuba.wording import Words, named
 
 REPO = Path(__file__).resolve().parent.parent
@@ -86,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
 def run(args) -> int:
     from vdm_mitsuba.backend import check_device
     from vdm_mitsuba.evaluation import clip_text, markdown_table, write_report
-    from vdm_mitsuba.files import write_png
+    from vdm_mitsuba.exchange.images import write_png
     from vdm_mitsuba.preview import contact_sheet
     from vdm_mitsuba.progress import BrushBars
 
@@ -134,8 +134,9 @@ def run(args) -> int:
 
 def score(exr: Path, prompt: str, clip, size: int) -> dict:
     """``eval``'s CLIP figures of brush ``exr`` (12 shaded views of ``size`` pixels), or why there are none."""
-    from vdm_mitsuba.evaluation import VIEWS, clip_figures, shaded_renders
-    from vdm_mitsuba.files import read_exr
+    from vdm_mitsuba.evaluation import VIEWS, clip_figures
+    from vdm_mitsuba.exchange.images import read_exr
+    from vdm_mitsuba.preview import shaded_renders
 
     renders = shaded_renders(read_exr(exr), VIEWS, size) if clip is not None else None
     return clip_figures(renders, prompt, clip, "no --clip")
@@ -153,7 +154,7 @@ def label(image: np.ndarray, text: str) -> np.ndarray:
 def preview_tile(png: Path) -> np.ndarray:
     """The contact-sheet view (the second of 12, 4 to a row: 30 degrees round from the -Y side,
     brush +X to the right) cut from a brush's preview PNG."""
-    from vdm_mitsuba.files import read_png
+    from vdm_mitsuba.exchange.images import read_png
 
     sheet = read_png(png)
     size = sheet.shape[1] // 4

@@ -79,8 +79,8 @@ def paper_cache(tiny_model, tmp_path, monkeypatch):
     for the original's. Returns the repo folder."""
     from huggingface_hub import constants
 
+    from vdm_mitsuba.diffusion import DEFAULT_MODEL, ORIGINAL_UNET
     from vdm_mitsuba.guidance import defaults
-    from vdm_mitsuba.guidance.defaults import DEFAULT_MODEL, ORIGINAL_UNET
 
     monkeypatch.setattr(constants, "HF_HUB_CACHE", str(tmp_path))
     monkeypatch.setattr(defaults, "ORIGINAL_UNET_SHA256", sha256(tiny_model / ORIGINAL_UNET))

@@ -7,7 +7,7 @@ import pytest
 import vdm_mitsuba as vm
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.config import RunConfig, read_toml, run_options
-from vdm_mitsuba.files import read_exr
+from vdm_mitsuba.exchange.images import read_exr
 from vdm_mitsuba.fitting.targets import displaced_pixels
 from vdm_mitsuba.initial import spike_vdm
 from vdm_mitsuba.stamp import VIEWS, Dab, builtin_mesh, stamp

@@ -6,10 +6,10 @@ import vdm_mitsuba as vm
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.config import RunConfig
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.files import read_exr, write_exr
+from vdm_mitsuba.exchange.images import read_exr, write_exr
+from vdm_mitsuba.exchange.meshes import write_mesh
 from vdm_mitsuba.fitting.bake import UVError, bake
 from vdm_mitsuba.grid import grid_faces, grid_uvs, vdm_to_vertices
-from vdm_mitsuba.meshes import write_mesh
 from vdm_mitsuba.vdm import pixel_positions, sample, zero_border
 
 

@@ -1,10 +1,10 @@
-"""vdm_mitsuba.runs.checks: one check before any run, the same refusals for every door."""
+"""vdm_mitsuba.jobs.checks: one check before any run, the same refusals for every door."""
 import numpy as np
 import pytest
 
 import vdm_mitsuba as vm
 from vdm_mitsuba.config import resolve_config
-from vdm_mitsuba.files import write_exr, write_png
+from vdm_mitsuba.exchange.images import write_exr, write_png
 from vdm_mitsuba.initial import spike_vdm
 
 

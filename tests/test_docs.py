@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vdm_mitsuba.files import read_exr
+from vdm_mitsuba.exchange.images import read_exr
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "api.md"
 SMALL = "dict(resolution=16, render_res=32, views=1, iterations=3)"

@@ -12,9 +12,9 @@ from pathlib import Path
 from conftest import REPO, REVISION, sha256
 
 from vdm_mitsuba.backend import find_libllvm, llvm_version
+from vdm_mitsuba.diffusion import DEFAULT_MODEL
 from vdm_mitsuba.doctor import Finding, diffusion_model, disk_finding
 from vdm_mitsuba.guidance import defaults
-from vdm_mitsuba.guidance.defaults import DEFAULT_MODEL
 
 ITEMS = ["LLVM (Dr.Jit's llvm backend)", "Mitsuba llvm_ad_rgb (--device cpu)", "Mitsuba cuda_ad_rgb (--device cuda)",
          "diffusion model (generate)", "CLIP model (eval)", "Blender (blender-library, the extension)",

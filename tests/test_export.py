@@ -10,10 +10,10 @@ from vdm_mitsuba import axes
 from vdm_mitsuba.brush import Brush
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.export import RESOLUTIONS, circle_fade, export_brush, prepare
-from vdm_mitsuba.files import read_exr, write_exr
+from vdm_mitsuba.exchange.export import RESOLUTIONS, circle_fade, export_brush, prepare
+from vdm_mitsuba.exchange.images import read_exr, write_exr
+from vdm_mitsuba.exchange.meshes import read_mesh
 from vdm_mitsuba.grid import grid_faces, rest_positions, vdm_to_vertices
-from vdm_mitsuba.meshes import read_mesh
 from vdm_mitsuba.stamp import Dab, stamp
 from vdm_mitsuba.vdm import pixel_positions
 

@@ -5,7 +5,8 @@ import pytest
 from PIL import Image
 
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.files import atomic_path, read_exr, write_exr
+from vdm_mitsuba.exchange.atomic import atomic_path
+from vdm_mitsuba.exchange.images import read_exr, write_exr
 from vdm_mitsuba.initial import initial_vdm, load_initial_vdm, load_mask, spike_vdm
 
 

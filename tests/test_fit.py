@@ -3,9 +3,10 @@ import numpy as np
 
 from vdm_mitsuba.api import fit_from_config
 from vdm_mitsuba.config import COMMAND_DEFAULTS, FitConfig, GridConfig, OptimConfig, RenderConfig, RunConfig
-from vdm_mitsuba.files import write_exr
+from vdm_mitsuba.exchange.images import write_exr
+from vdm_mitsuba.exchange.meshes import write_ply
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
-from vdm_mitsuba.meshes import symmetric_surface_distance, write_ply
+from vdm_mitsuba.meshes import symmetric_surface_distance
 from vdm_mitsuba.runs.folder import RunFolder
 from vdm_mitsuba.vdm import pixel_positions, zero_border
 

@@ -2,13 +2,14 @@
 import numpy as np
 import pytest
 
+from vdm_mitsuba.axes import UP_AXES
 from vdm_mitsuba.cli import build_parser, command_parsers, main
 from vdm_mitsuba.errors import InputError, flag_names
-from vdm_mitsuba.files import read_exr
-from vdm_mitsuba.fitting.frame import UP_AXES, read_frame, rotation
+from vdm_mitsuba.exchange.images import read_exr
+from vdm_mitsuba.exchange.meshes import write_mesh
+from vdm_mitsuba.fitting.frame import read_frame, rotation
 from vdm_mitsuba.fitting.targets import target_from_arrays
 from vdm_mitsuba.grid import grid_faces
-from vdm_mitsuba.meshes import write_mesh
 
 
 def sculpted_plane(count=17):

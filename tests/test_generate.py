@@ -11,7 +11,7 @@ import pytest
 
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.config import RunConfig
-from vdm_mitsuba.files import read_exr
+from vdm_mitsuba.exchange.images import read_exr
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = ["--resolution", "16", "--render-res", "64", "--views", "2"]

@@ -12,7 +12,7 @@ import torch
 from vdm_mitsuba.backend import check_device
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.files import write_exr
+from vdm_mitsuba.exchange.images import write_exr
 from vdm_mitsuba.initial import spike_vdm
 
 REPO = Path(__file__).resolve().parents[1]

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 from conftest import REVISION, put_in_cache, sha256
 
+from vdm_mitsuba.diffusion import DEFAULT_MODEL, ORIGINAL_MODEL, ORIGINAL_UNET, ORIGINAL_UNET_SHA256
 from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.guidance import defaults
-from vdm_mitsuba.guidance.defaults import DEFAULT_MODEL, ORIGINAL_MODEL, ORIGINAL_UNET, ORIGINAL_UNET_SHA256
 
 
 def test_cache_layout_is_what_huggingface_hub_reads(tiny_model, tmp_path):

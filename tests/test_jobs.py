@@ -7,7 +7,7 @@ import torch
 
 import vdm_mitsuba as vm
 from vdm_mitsuba.config import RunConfig
-from vdm_mitsuba.files import read_exr
+from vdm_mitsuba.exchange.images import read_exr
 from vdm_mitsuba.runs.folder import DONE, FAILED, INTERRUPTED, RUNNING, RunFolder, Status
 
 SMALL = dict(resolution=16, render_res=64, views=1)
@@ -56,7 +56,7 @@ def test_a_brush_made_under_one_thread_is_remade_by_its_toml_under_two(tmp_path,
 
 def test_a_recorded_run_ends_done_with_its_preview(tmp_path, tiny_model):
     from vdm_mitsuba.config import resolve_config
-    from vdm_mitsuba.runs.recorded import recorded_run
+    from vdm_mitsuba.jobs.recorded import recorded_run
 
     config = resolve_config("generate", "a horn", model=str(tiny_model), iterations=2, **SMALL)
     folder = RunFolder(tmp_path / "horn.exr")

@@ -2,16 +2,9 @@
 import numpy as np
 import pytest
 
+from vdm_mitsuba.exchange.meshes import read_mesh, read_mesh_uvs, write_mesh, write_ply
 from vdm_mitsuba.grid import grid_faces, grid_uvs, rest_positions
-from vdm_mitsuba.meshes import (
-    read_mesh,
-    read_mesh_uvs,
-    surface_distances,
-    surface_points,
-    symmetric_surface_distance,
-    write_mesh,
-    write_ply,
-)
+from vdm_mitsuba.meshes import surface_distances, surface_points, symmetric_surface_distance
 
 
 def test_ply_round_trip(tmp_path):
@@ -72,9 +65,9 @@ def test_uvs_round_trip_and_plain_files_have_none(tmp_path, suffix):
 def test_glb_read_back_by_vtk_has_the_mesh_with_z_up_as_gltf_y_up(tmp_path):
     import pyvista as pv
 
+    from vdm_mitsuba.exchange.meshes import write_glb
     from vdm_mitsuba.grid import vdm_to_vertices
     from vdm_mitsuba.initial import spike_vdm
-    from vdm_mitsuba.meshes import write_glb
 
     vertices, faces = vdm_to_vertices(spike_vdm(16)), grid_faces(16)
     write_glb(tmp_path / "b.glb", vertices, faces)
@@ -154,12 +147,12 @@ def test_a_bad_mesh_file_is_one_line_and_vtk_prints_nothing(tmp_path, capfd, cap
 
 @pytest.mark.parametrize("binary", [True, False])
 def test_ply_files_read_as_vtk_reads_them(tmp_path, binary):
-    """vdm_mitsuba.ply against VTK's own PLY reader (the oracle on valid files): triangles, quads
+    """vdm_mitsuba.exchange.ply against VTK's own PLY reader (the oracle on valid files): triangles, quads
     and a mix of both, with UVs, each vertex, polygon and UV the same."""
     import pyvista as pv
 
-    from vdm_mitsuba.meshes import ply_polydata
-    from vdm_mitsuba.ply import read_ply
+    from vdm_mitsuba.exchange.meshes import ply_polydata
+    from vdm_mitsuba.exchange.ply import read_ply
 
     quads = pv.Plane(i_resolution=6, j_resolution=4)
     meshes = {"triangles": quads.triangulate(), "quads": quads,

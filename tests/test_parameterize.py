@@ -2,10 +2,11 @@
 import numpy as np
 import pytest
 
+from vdm_mitsuba.exchange.meshes import read_mesh_file
 from vdm_mitsuba.fitting.bake import bake
 from vdm_mitsuba.fitting.mapping import disk_problem, harmonic_uvs, worst_stretch
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
-from vdm_mitsuba.meshes import read_mesh_file, surface_distances, triangle_edges, weld
+from vdm_mitsuba.meshes import surface_distances, triangle_edges, weld
 from vdm_mitsuba.vdm import pixel_positions, zero_border
 
 

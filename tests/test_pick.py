@@ -13,9 +13,10 @@ import shapes
 
 import vdm_mitsuba as vm
 from vdm_mitsuba.cli import main
+from vdm_mitsuba.exchange.meshes import read_mesh_file, write_mesh
 from vdm_mitsuba.fitting.targets import displaced_pixels
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
-from vdm_mitsuba.meshes import read_mesh_file, symmetric_surface_distance, write_mesh
+from vdm_mitsuba.meshes import symmetric_surface_distance
 from vdm_mitsuba.stamp import Dab, stamp
 from vdm_mitsuba.vdm import pixel_positions, zero_border
 

@@ -7,7 +7,7 @@ import numpy as np
 from PIL import Image
 from shapes import leaning_bump
 
-from vdm_mitsuba.files import write_exr
+from vdm_mitsuba.exchange.images import write_exr
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
 from vdm_mitsuba.preview import contact_sheet, orbit_cameras, shaded_views
 

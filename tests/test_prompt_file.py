@@ -1,10 +1,10 @@
-"""vdm_mitsuba.runs.prompt_file: prompt files, a line's own run options, and what is refused."""
+"""vdm_mitsuba.jobs.prompt_file: prompt files, a line's own run options, and what is refused."""
 from pathlib import Path
 
 import pytest
 
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.runs.prompt_file import Entry, parse_prompts, read_prompts
+from vdm_mitsuba.jobs.prompt_file import Entry, parse_prompts, read_prompts
 
 
 def test_prompt_lines_with_overrides_become_entries(tmp_path):

@@ -9,7 +9,7 @@ import pytest
 import vdm_mitsuba as vm
 from vdm_mitsuba.config import resolve_config
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.files import read_exr
+from vdm_mitsuba.exchange.images import read_exr
 from vdm_mitsuba.runs.folder import DONE, FAILED, INTERRUPTED, QUEUED, RUNNING, RunFolder
 from vdm_mitsuba.studio.runs import RunQueue
 

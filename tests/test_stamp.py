@@ -9,9 +9,10 @@ from PIL import Image
 
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.files import write_exr
-from vdm_mitsuba.meshes import read_mesh
-from vdm_mitsuba.stamp import VIEWS, Dab, brush_frame, builtin_mesh, stamp, vertex_normals
+from vdm_mitsuba.exchange.images import write_exr
+from vdm_mitsuba.exchange.meshes import read_mesh
+from vdm_mitsuba.meshes import vertex_normals
+from vdm_mitsuba.stamp import VIEWS, Dab, brush_frame, builtin_mesh, stamp
 
 
 def leaning_bump():

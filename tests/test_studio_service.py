@@ -12,11 +12,11 @@ from vdm_mitsuba.brush import Brush
 from vdm_mitsuba.clip import load_clip
 from vdm_mitsuba.config import resolve_config, run_options
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.files import read_exr
+from vdm_mitsuba.exchange.images import read_exr
+from vdm_mitsuba.exchange.meshes import write_obj
 from vdm_mitsuba.grid import grid_faces, grid_uvs, vdm_to_vertices
 from vdm_mitsuba.initial import spike_vdm
-from vdm_mitsuba.meshes import write_obj
-from vdm_mitsuba.runs.checks import check_run
+from vdm_mitsuba.jobs.checks import check_run
 from vdm_mitsuba.runs.folder import DONE, RunFolder
 from vdm_mitsuba.shape import ShapeRequest, lean
 from vdm_mitsuba.studio.service import MaskRequest, RunView, StudioService, run_name

@@ -16,11 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .backend import check_device
 from .brush import Brush
+from .clip import cached_clip
 from .config import (
     SNAPSHOT_EVERY,
-    RunConfig,
     read_toml,
     recorded_threads,
     resolve_config,
@@ -28,34 +27,11 @@ from .config import (
 )
 from .errors import InputError
 from .fitting.run import fit_from_config, pick_from_config, save_pick
-from .generating import Guide, generate_from_config, load_guide
-from .runs.checks import check_run, check_target
+from .generating import Guide, cached_guide, generate_from_config, load_guide
+from .jobs.checks import check_run, check_target
+from .jobs.recorded import recorded_run
 from .runs.folder import Callback, RunFolder
-from .runs.recorded import recorded_run
 from .wording import Words, hint
-
-
-def cached_guide(config: RunConfig, cache: dict) -> Guide:
-    """The guide for ``config``'s model, device and precision, loaded once and kept in ``cache``
-    (a batch worker's or the studio's) for the runs after."""
-    g = config.guidance
-    key = (g.model, config.render.device, g.precision)
-    if key not in cache:
-        cache[key] = load_guide(g.model, device=config.render.device, precision=g.precision)
-    return cache[key]
-
-
-def cached_clip(model: str, device: str, cache: dict):
-    """The CLIP model ``model`` (a hub id in the local cache, or a folder) on ``device`` for
-    ``Brush.evaluate(clip=...)``, loaded once and kept in ``cache`` (the studio's) like a guide.
-    A model that does not load raises InputError and is tried again at the next call."""
-    from .clip import load_clip
-
-    key = (model, device)
-    if key not in cache:
-        check_device(device)
-        cache[key] = load_clip(model, device)
-    return cache[key]
 
 
 def _folder(out, half, snapshot_every, checkpoint, resume) -> RunFolder:
@@ -74,7 +50,7 @@ def generate(prompt: str | None = None, *, guide: Guide | None = None, config=No
               the options given win over it.
     out     : OUT.exr to write (with OUT.toml, snapshots in OUT_snapshots/ every
               ``snapshot_every`` iterations, and the status OUT.status.json as it goes:
-              vdm_mitsuba.runs.recorded); None writes nothing.
+              vdm_mitsuba.jobs.recorded); None writes nothing.
     checkpoint, resume: where checkpoints go (default OUT.checkpoint.npz) and whether to continue
               from one.  callback: ``callback(iteration, loss, brush)`` after each iteration;
               returning False stops the run like Ctrl-C, as a stop file OUT.stop does (checkpoint
@@ -132,8 +108,8 @@ def fit(target, *, config=None, out=None, half: bool = False, snapshot_every: in
 
 
 def _write_target(out: Path, target) -> Path:
-    from .files import write_exr
-    from .meshes import write_ply
+    from .exchange.images import write_exr
+    from .exchange.meshes import write_ply
 
     if isinstance(target, np.ndarray):
         return write_exr(out.with_suffix(".target.exr"), target)
@@ -190,8 +166,8 @@ def pick(mesh=None, *, config=None, out=None, half: bool = False, **options) -> 
         return pick_from_config(run_config, outputs, inputs)
     brush = pick_from_config(run_config, _folder(None, False, 0, None, False), inputs)
     if outputs.vdm is not None:  # the arrays beside the brush, so that its TOML repeats the pick
-        from .files import atomic_path
-        from .meshes import write_ply
+        from .exchange.atomic import atomic_path
+        from .exchange.meshes import write_ply
 
         written = {}
         for keyword, name, mesh_file in (("mesh", "sculpt", inputs.mesh), ("base", "base", inputs.base)):

@@ -27,6 +27,14 @@ MATRICES = {
     "3dcoat": np.eye(3, dtype=np.float32),
 }
 PRESETS = tuple(MATRICES)
+INIT_PRESETS = ("blender", "text2vdm")  # the channels an initial shape can be read in
+
+# A mesh file's up axis, by Blender's exporters' names (NEGATIVE_Y for -Y: a flag's value cannot
+# start with a dash); "auto" reads it from the mesh or, for a view, from the file's kind.
+UP_AXES = ("auto", "X", "Y", "Z", "NEGATIVE_X", "NEGATIVE_Y", "NEGATIVE_Z")
+# Blender's OBJ exporter writes Y up, as ZBrush's and 3D-Coat's do; its PLY exporter Z up (SPEC section 6).
+FILE_UP = {".obj": "Y", ".ply": "Z"}
+MESH_FRAMES = ("auto", "brush")  # a mesh read in the frame its border shows, or as it is
 
 
 def check_preset(preset: str, name: str = "axes") -> str:

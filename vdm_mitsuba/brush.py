@@ -14,7 +14,8 @@ from . import axes as axis_presets
 from .config import RunConfig
 from .errors import InputError
 from .evaluation import SIZE, VIEWS
-from .files import atomic_path, check_output_path, read_exr, write_exr
+from .exchange.atomic import atomic_path, check_output_path
+from .exchange.images import read_exr, write_exr
 from .preview import check_counts
 from .vdm import check_vdm
 
@@ -100,7 +101,7 @@ class Brush:
                 frames: int = 36) -> np.ndarray:
         """(H, W, 3) float contact sheet of ``views`` shaded renders around the brush; written as
         PNG ``path`` when given, and a GIF ``turntable`` of ``frames`` views all the way round."""
-        from .files import write_png
+        from .exchange.images import write_png
         from .preview import contact_sheet, shaded_views, write_gif
 
         check_counts(views=views, columns=columns, size=size, frames=frames)
@@ -127,7 +128,7 @@ class Brush:
         out    : a .ply / .obj to write the sculpted mesh to; ``png``: a PNG of 4 shaded views
                  around the first dab. Both are checked before any work.
         """
-        from .meshes import MESH_SUFFIXES, read_mesh, write_mesh
+        from .exchange.meshes import MESH_SUFFIXES, read_mesh, write_mesh
         from .stamp import VIEWS, Dab, builtin_mesh, stamp
 
         _check_suffix(out, MESH_SUFFIXES, "a mesh file name")
@@ -154,7 +155,7 @@ class Brush:
         if out is not None:
             write_mesh(out, moved, faces)
         if sheet is not None:
-            from .files import write_png
+            from .exchange.images import write_png
 
             write_png(png, sheet)
         return moved, faces
@@ -165,7 +166,7 @@ class Brush:
         to ``resolution`` (128..2048, default as it is), faded to zero at the inscribed circle over
         ``fade_width`` radii (0 for none), in preset ``axes``' channels; optionally the displaced
         plane as ``ply`` / ``obj`` meshes. Returns what was written."""
-        from .export import export_vdm
+        from .exchange.export import export_vdm
 
         _check_suffix(ply, ".ply", "a mesh file name")
         _check_suffix(obj, ".obj", "a mesh file name")

@@ -83,3 +83,16 @@ def tiny_clip(seed: int = 0) -> Clip:
                                 crop_size={"height": TINY_IMAGE, "width": TINY_IMAGE})
     return Clip(model.eval().requires_grad_(False), CLIPProcessor(image_processor=images, tokenizer=tokenizer),
                 f"tiny-clip-{seed}")
+
+
+def cached_clip(model: str, device: str, cache: dict):
+    """The CLIP model ``model`` (a hub id in the local cache, or a folder) on ``device`` for
+    ``Brush.evaluate(clip=...)``, loaded once and kept in ``cache`` (the studio's) like a guide.
+    A model that does not load raises InputError and is tried again at the next call."""
+    from .backend import check_device
+
+    key = (model, device)
+    if key not in cache:
+        check_device(device)
+        cache[key] = load_clip(model, device)
+    return cache[key]

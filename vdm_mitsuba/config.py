@@ -18,11 +18,11 @@ from typing import NamedTuple
 
 import tomli_w
 
-from .axes import PRESETS as AXES_PRESETS
+from .axes import INIT_PRESETS, MESH_FRAMES, UP_AXES
 from .backend import DEVICES
+from .diffusion import DEFAULT_MODEL, GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT, PRECISIONS
 from .errors import InputError
-from .fitting.frame import MESH_FRAMES, UP_AXES
-from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT, PRECISIONS
+from .naming import config_path, prompt_of
 from .stamp import VIEWS
 from .vdm import MIN_RESOLUTION
 from .wording import Words, setting
@@ -91,7 +91,7 @@ class GridConfig:
     init: str = option("zero", "--init", "Start from", "initial shape: zero, spike, or an EXR VDM / PNG shape map")
     init_axes: str = option("blender", "--init-axes", "Its channels", "channels of an --init file: blender "
                             "(R = X, G = Y, B = normal) or text2vdm (the authors' shape maps and EXRs)",
-                            AXES_PRESETS[:2])
+                            INIT_PRESETS)
     mask: str = option("", "--mask", "Region mask", "grey PNG region mask, white = free to move (square)")
     mask_ratio: float = option(1.0, "--mask-ratio", "Mask ratio", "fraction of the iterations during which the "
                                "mask holds (0.5 for surface details, 1 for geometric structures)", limits=(0, 1))
@@ -100,7 +100,7 @@ class GridConfig:
         _require(isinstance(self.resolution, int) and self.resolution >= MIN_RESOLUTION, "grid", "resolution",
                  self.resolution, f"an integer of at least {MIN_RESOLUTION}")
         _require(isinstance(self.init, str), "grid", "init", self.init, "zero, spike or a file path")
-        _require(self.init_axes in AXES_PRESETS[:2], "grid", "init_axes", self.init_axes, "blender or text2vdm")
+        _require(self.init_axes in INIT_PRESETS, "grid", "init_axes", self.init_axes, "blender or text2vdm")
         _require(isinstance(self.mask, str), "grid", "mask", self.mask, "a PNG path or '' for none")
         _require(_number(self.mask_ratio) and 0.0 <= self.mask_ratio <= 1.0, "grid", "mask_ratio", self.mask_ratio,
                  "a fraction in [0, 1]")
@@ -428,6 +428,13 @@ def read_toml(path) -> dict:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
         raise InputError(f"{path}: expected a readable TOML run config ({err})") from None
+
+
+def brush_prompt(path) -> str | None:
+    """The prompt in the config beside brush ``path`` (BRUSH.toml's [guidance] prompt), if any;
+    a config that cannot be read is an InputError."""
+    config = config_path(path)
+    return prompt_of(read_toml(config)) if config.is_file() else None
 
 
 def recorded_threads(config, source: str | None = None) -> int | None:

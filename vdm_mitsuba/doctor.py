@@ -128,7 +128,7 @@ def clip_model(item: str) -> Finding:
 
 
 def blender(item: str) -> Finding:
-    from .blender.library import find_blender_python
+    from .assets.library import find_blender_python
 
     try:
         python = find_blender_python()

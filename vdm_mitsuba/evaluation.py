@@ -10,23 +10,15 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import brush_prompt
 from .errors import InputError
-from .files import atomic_path, check_output_path
+from .exchange.atomic import atomic_path, check_output_path
 from .metrics import AXES, border_is_zero, clip_similarities, displacement_range, flipped_faces, self_intersecting_faces
-from .naming import config_path, prompt_of
+from .preview import shaded_renders
 from .wording import Words, bare
 
 VIEWS = 12  # the paper scores 12 views
 SIZE = 224  # pixels per view: CLIP ViT-B/32's input, so the processor does not rescale
-
-
-def brush_prompt(path) -> str | None:
-    """The prompt in the config beside brush ``path`` (BRUSH.toml's [guidance] prompt), if any;
-    a config that cannot be read is an InputError."""
-    from .config import read_toml
-
-    config = config_path(path)
-    return prompt_of(read_toml(config)) if config.is_file() else None
 
 
 def clip_text(prompt: str) -> str:
@@ -40,14 +32,6 @@ def clip_text(prompt: str) -> str:
     except InputError:  # not weighting syntax Compel reads as such: CLIP gets the text as written
         return prompt
     return " ".join(text for text, _ in prompts.weighted_fragments(prompt))
-
-
-def shaded_renders(vdm: np.ndarray, views: int = VIEWS, size: int = SIZE) -> np.ndarray:
-    """(views, size, size, 3) shaded uniform-albedo renders of an (R, R, 3) VDM's grid mesh."""
-    from .grid import grid_faces, vdm_to_vertices
-    from .preview import shaded_views
-
-    return shaded_views(vdm_to_vertices(vdm), grid_faces(vdm.shape[0]), views, size)
 
 
 def geometry_figures(vdm: np.ndarray) -> dict:
@@ -95,7 +79,7 @@ def evaluate(brushes, prompts=None, clip: str | None = None, views: int = VIEWS,
     Returns {"clip_model", "views", "size", "brushes": rows}; every brush is read and every
     prompt checked before any is scored.
     """
-    from .files import read_exr
+    from .exchange.images import read_exr
     from .preview import check_counts
 
     brushes = [Path(path) for path in brushes]

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 from .backend import check_device
 from .brush import Brush
 from .config import RunConfig, check_device_precision
+from .diffusion import DEFAULT_MODEL, GUIDANCE_NAMES
 from .errors import InputError
-from .guidance.defaults import DEFAULT_MODEL, GUIDANCE_NAMES
 from .runs.folder import Callback, RunFolder, run_job, run_threads, torch_threads
 
 
@@ -43,9 +43,19 @@ def load_guide(model: str = DEFAULT_MODEL, *, device: str = "cpu", precision: st
     return Guide(components, str(model), device, precision, guidance)
 
 
+def cached_guide(config: RunConfig, cache: dict) -> Guide:
+    """The guide for ``config``'s model, device and precision, loaded once and kept in ``cache``
+    (a batch worker's or the studio's) for the runs after."""
+    g = config.guidance
+    key = (g.model, config.render.device, g.precision)
+    if key not in cache:
+        cache[key] = load_guide(g.model, device=config.render.device, precision=g.precision)
+    return cache[key]
+
+
 def generate_from_config(config: RunConfig, outputs: RunFolder, guide: Guide | None = None,
                          callback: Callback | None = None, threads: int | None = None) -> Brush:
-    """``generate`` for a resolved config (vdm_mitsuba.runs.recorded calls this), under torch's
+    """``generate`` for a resolved config (vdm_mitsuba.jobs.recorded calls this), under torch's
     ``threads`` (``jobs.run_threads``: a resumed checkpoint's, else these, else torch's now)."""
     with torch_threads(run_threads(outputs, threads)):
         return _generate(config, outputs, guide, callback)

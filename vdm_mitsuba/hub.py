@@ -131,7 +131,7 @@ def sha256_once(path: Path, record: Path) -> tuple[str, bool]:
         digest = hashlib.file_digest(file, "sha256").hexdigest()
     checks = _read_checks(record)
     checks[name] = [*stamp, digest]
-    from .files import atomic_path
+    from .exchange.atomic import atomic_path
 
     try:
         with atomic_path(record) as temporary:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .files import read_exr, read_png
+from .exchange.images import read_exr, read_png
 from .vdm import check_vdm, pixel_positions, resample, zero_border
 
 SPIKE_HEIGHT = 0.8  # radii along +Z; the authors scale their shape maps by 0.8

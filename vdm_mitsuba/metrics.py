@@ -16,6 +16,7 @@ the views; see ``clip_similarities`` and vdm_mitsuba/clip.py.
 import numpy as np
 
 from .intersect import self_intersecting_faces
+from .meshes import face_normals
 from .vdm import border_pixels
 
 AXES = ("x", "y", "z")
@@ -24,13 +25,6 @@ AXES = ("x", "y", "z")
 def self_intersection_ratio(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Self-intersecting faces / all faces, in [0, 1] (the paper's figure, times 100 for %)."""
     return float(self_intersecting_faces(vertices, faces).mean())
-
-
-def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(F, 3) unnormalised normals (b - a) x (c - a) of counter-clockwise triangles (F, 3)."""
-    v = np.asarray(vertices, np.float64)
-    a, b, c = (v[np.asarray(faces, np.int64)[:, k]] for k in range(3))
-    return np.cross(b - a, c - a)
 
 
 def flipped_faces(vertices: np.ndarray, faces: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:

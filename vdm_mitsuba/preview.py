@@ -14,7 +14,7 @@ import os
 import numpy as np
 
 from .errors import InputError
-from .files import atomic_path
+from .exchange.atomic import atomic_path
 
 
 def check_counts(**counts) -> None:
@@ -93,3 +93,10 @@ def write_gif(path, images: np.ndarray, fps: float = 12.0):
     frames = [Image.fromarray((np.clip(im, 0, 1) * 255 + 0.5).astype(np.uint8)) for im in images]
     with atomic_path(path) as tmp:
         frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:], duration=round(1000 / fps), loop=0)
+
+
+def shaded_renders(vdm: np.ndarray, views: int, size: int) -> np.ndarray:
+    """(views, size, size, 3) shaded uniform-albedo renders of an (R, R, 3) VDM's grid mesh."""
+    from .grid import grid_faces, vdm_to_vertices
+
+    return shaded_views(vdm_to_vertices(vdm), grid_faces(vdm.shape[0]), views, size)

@@ -24,6 +24,7 @@ import numpy as np
 
 from .errors import InputError
 from .grid import grid_faces
+from .meshes import vertex_normals
 from .vdm import check_vdm, sample
 from .wording import Words, hint, named
 
@@ -47,26 +48,6 @@ class Dab:
     radius: float
     strength: float = 1.0
     angle: float = 0.0
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray, angle_weighted: bool = True) -> np.ndarray:
-    """(V, 3) unit vertex normals: the sum of the unit normals of the faces around each vertex,
-    weighted by their corner angle (a mesh's normals in Blender) or not (as sculpt mode recomputes
-    them after a stroke, pbvh.cc normals_calc_verts_simple)."""
-    v = vertices.astype(np.float64)
-    corners = v[faces]  # (F, 3, 3)
-    face_n = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    face_n /= np.maximum(np.linalg.norm(face_n, axis=1, keepdims=True), 1e-30)
-    normals = np.zeros_like(v)
-    for k in range(3):
-        weight = 1.0
-        if angle_weighted:
-            a = corners[:, (k + 1) % 3] - corners[:, k]
-            b = corners[:, (k + 2) % 3] - corners[:, k]
-            cos = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-30)
-            weight = np.arccos(np.clip(cos, -1, 1))[:, None]
-        np.add.at(normals, faces[:, k], face_n * weight)
-    return normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-30)
 
 
 def area_normal(vertices: np.ndarray, normals: np.ndarray, center: np.ndarray, radius: float) -> np.ndarray:

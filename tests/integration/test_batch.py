@@ -15,10 +15,10 @@ import pytest
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.config import RunConfig
 from vdm_mitsuba.errors import Interrupted
-from vdm_mitsuba.files import read_exr
-from vdm_mitsuba.runs.batch import run_batch
+from vdm_mitsuba.exchange.images import read_exr
+from vdm_mitsuba.jobs.batch import run_batch
+from vdm_mitsuba.jobs.prompt_file import read_prompts
 from vdm_mitsuba.runs.folder import DONE, RunFolder
-from vdm_mitsuba.runs.prompt_file import read_prompts
 
 REPO = Path(__file__).resolve().parents[2]
 SUITE = REPO / "scenes" / "suite"
@@ -79,7 +79,7 @@ def test_a_local_batch_stopped_mid_brush_keeps_the_finished_one_and_resumes_the_
 
 
 def test_a_worker_loads_each_model_once(tiny_model, monkeypatch):
-    from vdm_mitsuba.runs import batch
+    from vdm_mitsuba.jobs import batch
 
     monkeypatch.setattr(batch, "_GUIDES", {})  # a fresh worker process's cache
     config = RunConfig.from_dict({"guidance": {"prompt": "a horn", "model": str(tiny_model)}})

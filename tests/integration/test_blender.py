@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import pyvista as pv
 
-from vdm_mitsuba.blender.library import (
+from vdm_mitsuba.assets.library import (
     CATALOGS_FILE,
     find_blender_python,
     read_catalogs,
@@ -27,10 +27,10 @@ from vdm_mitsuba.blender.library import (
     write_library,
 )
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.evaluation import shaded_renders
-from vdm_mitsuba.export import export_brush
-from vdm_mitsuba.files import read_exr, write_exr
+from vdm_mitsuba.exchange.export import export_brush
+from vdm_mitsuba.exchange.images import read_exr, write_exr
 from vdm_mitsuba.initial import spike_vdm
+from vdm_mitsuba.preview import shaded_renders
 from vdm_mitsuba.stamp import Dab, builtin_mesh, stamp
 from vdm_mitsuba.vdm import pixel_positions
 

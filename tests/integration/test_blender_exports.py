@@ -3,7 +3,7 @@ in brush space: OBJ with the exporter's defaults (Y up), PLY (Z up), a scaled an
 files without UVs, a round plane (tests/integration/blender_exports.py writes them all).
 
 Blender is found by tests/integration/test_blender.py's ``blender_python``
-(vdm_mitsuba.blender.library.find_blender_python); without it these tests are skipped, unless
+(vdm_mitsuba.assets.library.find_blender_python); without it these tests are skipped, unless
 VDM_REQUIRE_BLENDER=1 (CI), which makes them fail.
 """
 import subprocess
@@ -61,7 +61,7 @@ def test_an_export_gives_the_brush_of_its_brush_space_file(exports, plane, name,
 
 def test_the_exporters_defaults_go_into_the_toml_and_its_config_repeats_the_brush(exports, tmp_path, capsys):
     from vdm_mitsuba.cli import main
-    from vdm_mitsuba.files import read_exr
+    from vdm_mitsuba.exchange.images import read_exr
 
     out = tmp_path / "a.exr"
     assert main(["fit", str(exports / "square_moved.obj"), "--out", str(out), "--resolution", "32", "--quiet"]) == 0

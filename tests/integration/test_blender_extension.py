@@ -17,12 +17,12 @@ from test_blender import blender_python
 
 from vdm_mitsuba.blender.extension import SHARED, build_extension, built, default_executable, panel_options
 from vdm_mitsuba.cli import main
+from vdm_mitsuba.diffusion import DEFAULT_MODEL, NEGATIVE_PROMPT
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.export import export_brush
-from vdm_mitsuba.files import read_exr, write_exr
-from vdm_mitsuba.guidance.defaults import DEFAULT_MODEL, NEGATIVE_PROMPT
+from vdm_mitsuba.exchange.export import export_brush
+from vdm_mitsuba.exchange.images import read_exr, write_exr
+from vdm_mitsuba.exchange.meshes import read_mesh_file
 from vdm_mitsuba.initial import load_mask, spike_vdm
-from vdm_mitsuba.meshes import read_mesh_file
 from vdm_mitsuba.stamp import Dab, builtin_mesh, stamp
 
 ROOT = Path(__file__).resolve().parents[2]

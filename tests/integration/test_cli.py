@@ -9,10 +9,10 @@ from PIL import Image
 
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.config import RunConfig
-from vdm_mitsuba.files import write_exr
+from vdm_mitsuba.exchange.images import write_exr
+from vdm_mitsuba.exchange.meshes import write_ply
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
 from vdm_mitsuba.initial import spike_vdm
-from vdm_mitsuba.meshes import write_ply
 
 
 def write_raw_exr(path, channels):
@@ -179,7 +179,7 @@ def _cut(path, keep: float = 0.5):
 
 def _bad_files(tmp_path) -> dict:
     """An unreadable file of each kind a command reads: {name: (path, the reason said)}."""
-    from vdm_mitsuba.files import write_png
+    from vdm_mitsuba.exchange.images import write_png
 
     text = {name: tmp_path / name for name in ("text.exr", "text.png", "text.toml")}
     for path in text.values():

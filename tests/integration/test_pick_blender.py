@@ -15,8 +15,8 @@ import pytest
 from shapes import leaning_bump
 from test_blender import blender_python
 
-from vdm_mitsuba.blender.library import write_brush_script
-from vdm_mitsuba.files import write_exr
+from vdm_mitsuba.assets.library import write_brush_script
+from vdm_mitsuba.exchange.images import write_exr
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
 from vdm_mitsuba.meshes import symmetric_surface_distance
 from vdm_mitsuba.stamp import Dab, stamp

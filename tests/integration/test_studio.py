@@ -18,10 +18,10 @@ from vdm_mitsuba.cli import main
 from vdm_mitsuba.clip import load_clip
 from vdm_mitsuba.config import RunConfig
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.files import read_exr, read_png, write_png
+from vdm_mitsuba.exchange.images import read_exr, read_png, write_png
+from vdm_mitsuba.exchange.meshes import write_obj
 from vdm_mitsuba.grid import grid_faces, grid_uvs, vdm_to_vertices
 from vdm_mitsuba.initial import load_initial_vdm, spike_vdm
-from vdm_mitsuba.meshes import write_obj
 from vdm_mitsuba.vdm import pixel_positions
 
 REPO = Path(__file__).resolve().parents[2]

@@ -1,7 +1,7 @@
 """``blender-extension``: the Blender 4.3+ extension zip (an add-on) built from this package.
 
 The zip holds ``blender_manifest.toml``, the add-on's modules (``vdm_mitsuba/blender/addon/``),
-the package's modules it shares (``SHARED``: ``blender/assets.py`` as ``blender_assets.py``, the
+the package's modules it shares (``SHARED``: ``assets/in_blender.py`` as ``blender_assets.py``, the
 brush settings that ``blender-brush`` and ``blender-library`` use; ``naming.py``, the names and
 tool sizes of brushes; ``wording.py``, errors as data), so each has one definition, and
 ``built.json`` (``built``): the absolute path of the ``vdm-mitsuba`` executable that built it
@@ -17,12 +17,12 @@ import zipfile
 from pathlib import Path
 
 from .. import __version__, naming, wording
+from ..assets import in_blender as assets
 from ..config import FOLDER_OPTIONS, SNAPSHOT_EVERY, run_options
 from ..errors import InputError
-from ..files import atomic_path, check_output_path
+from ..exchange.atomic import atomic_path, check_output_path
 from ..runs.folder import STATUS_SUFFIX, STOP_SUFFIX
 from ..wording import Words, hint, named
-from . import assets
 
 SOURCE = Path(__file__).with_name("addon")
 ID = "vdm_mitsuba"  # the add-on's package name in Blender: bl_ext.<repository>.vdm_mitsuba

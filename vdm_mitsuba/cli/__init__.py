@@ -63,7 +63,7 @@ def write_fields(path: Path, err) -> None:
     """``err``'s fields as JSON at ``path`` (--error-json), atomically."""
     import json
 
-    from ..files import atomic_path
+    from ..exchange.atomic import atomic_path
 
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(err.fields()))

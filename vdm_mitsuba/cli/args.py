@@ -39,6 +39,6 @@ def given_options(args, command: str) -> dict:
 
 
 def made_folder(folder) -> str:
-    """What the line naming an output adds when writing it made ``folder`` (vdm_mitsuba.files.new_folder,
+    """What the line naming an output adds when writing it made ``folder`` (vdm_mitsuba.exchange.atomic.new_folder,
     asked before the command ran), so a mistyped folder is seen: '' when there was none to make."""
     return "" if folder is None else f" (made the folder {folder})"

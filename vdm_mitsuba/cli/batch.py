@@ -1,5 +1,5 @@
 """``vdm-mitsuba batch PROMPTS.txt --out DIR [--ray ADDRESS] [--library NAME.blend]``: one brush per
-prompt line (vdm_mitsuba.runs.batch), with ``generate``'s settings for all of them."""
+prompt line (vdm_mitsuba.jobs.batch), with ``generate``'s settings for all of them."""
 from pathlib import Path
 
 from ..progress import BrushBars
@@ -23,8 +23,8 @@ def add_batch_command(commands) -> None:
 
 
 def run_batch_command(args) -> int:
-    from ..runs.batch import run_batch
-    from ..runs.prompt_file import read_prompts
+    from ..jobs.batch import run_batch
+    from ..jobs.prompt_file import read_prompts
 
     entries = read_prompts(args.prompts)
     bars = BrushBars(not args.quiet)

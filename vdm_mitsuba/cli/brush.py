@@ -6,7 +6,7 @@ from pathlib import Path
 
 from .. import axes
 from ..brush import Brush
-from ..files import check_output_path, new_folder
+from ..exchange.atomic import check_output_path, new_folder
 from ..stamp import VIEWS
 from .args import integer, made_folder, number
 
@@ -120,7 +120,7 @@ def run_stamp(args) -> int:
 
 
 def run_blender_brush(args) -> int:
-    from ..blender.library import write_brush_script
+    from ..assets.library import write_brush_script
 
     write_brush_script(args.brush, check_output_path(args.out), args.name)
     print(f"wrote {args.out}: in Blender, select a mesh, open it in the Text Editor and Run Script")
@@ -128,7 +128,7 @@ def run_blender_brush(args) -> int:
 
 
 def run_blender_library(args) -> int:
-    from ..blender.library import write_library
+    from ..assets.library import write_library
 
     made = new_folder(args.out)
     library = write_library(args.brushes, args.out, args.catalog, args.resolution, args.in_axes)

@@ -4,7 +4,7 @@ import argparse
 from pathlib import Path
 
 from ..config import run_options
-from ..files import new_folder
+from ..exchange.atomic import new_folder
 from .args import given_options, made_folder, number, option_type
 
 

@@ -5,7 +5,7 @@ from pathlib import Path
 
 from ..config import SNAPSHOT_EVERY, run_options
 from ..errors import spoken
-from ..files import new_folder
+from ..exchange.atomic import new_folder
 from ..progress import ProgressBar
 from .args import given_options, integer, made_folder, option_type
 

@@ -18,18 +18,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..axes import FILE_UP
 from ..errors import InputError
 from ..wording import Words, hint
 
-# Blender's exporters' names (NEGATIVE_Y for -Y: a flag's value cannot start with a dash)
-UP_AXES = ("auto", "X", "Y", "Z", "NEGATIVE_X", "NEGATIVE_Y", "NEGATIVE_Z")
-MESH_FRAMES = ("auto", "brush")
 FLAT = 1e-3  # radii: a ring vertex this far off the ring's plane is displaced (fitting.targets.DISPLACED)
 # A Z-up mesh centred on the origin whose ring spans this share of the unit square is taken as
 # brush space already and used as it is: a grid at VDM pixel centres (vdm_to_vertices) spans
 # 1 - 1/R of it, and the result stays bit for bit what it was before frames were read.
 BRUSH_SPAN = (0.9, 1 + FLAT)
-KNOWN = {"Y": " (Blender's, ZBrush's and 3D-Coat's OBJ default)"}
+KNOWN = {FILE_UP[".obj"]: " (Blender's, ZBrush's and 3D-Coat's OBJ default)"}
 
 
 def rotation(up: str) -> np.ndarray:

@@ -26,9 +26,8 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from ..errors import InputError
-from ..meshes import connected_pieces
-from ..metrics import face_normals
-from ..stamp import NORMAL_RADIUS_FACTOR, area_normal, vertex_normals
+from ..meshes import connected_pieces, face_normals, vertex_normals
+from ..stamp import NORMAL_RADIUS_FACTOR, area_normal
 from ..wording import Words, bare
 from .bake import UVError, signed_areas
 from .heights import GRID_COUNT, HeightFill, choose_quadric

@@ -23,30 +23,27 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..axes import FILE_UP
 from ..config import PickConfig, view_vectors
 from ..errors import InputError
+from ..exchange.meshes import MeshFile, mesh_from_arrays, read_mesh_file
 from ..grid import grid_faces, vdm_to_vertices
 from ..meshes import (
     REPORT_SAMPLES,
-    MeshFile,
     connected_pieces,
     edge_counts,
-    mesh_from_arrays,
-    read_mesh_file,
     symmetric_surface_distance,
     triangle_edges,
+    vertex_normals,
     weld,
 )
-from ..stamp import NORMAL_RADIUS_FACTOR, VIEWS, area_normal, brush_frame, vertex_normals
+from ..stamp import NORMAL_RADIUS_FACTOR, VIEWS, area_normal, brush_frame
 from ..vdm import zero_border
 from ..wording import Words, bare, hint, named, setting
 from .bake import UVError, bake_points, points_to_vdm, signed_areas
 from .frame import border_vertices, rotation
 from .host import BAND, Host, estimate_host
 from .mapping import topology_problem, worst_stretch
-
-# Blender's OBJ exporter writes Y up (as ZBrush's and 3D-Coat's do), its PLY exporter Z up (SPEC section 6).
-AUTO_UP = {".obj": "Y"}
 
 
 class PickInputs(NamedTuple):
@@ -108,7 +105,7 @@ def read_inputs(config: PickConfig, given: dict | None = None) -> PickInputs:
     if "faces" in given or config.faces:
         faces = _read_faces(given.get("faces"), config.faces, mesh)
     check_centre(config, mesh if base is None else base)
-    return PickInputs(mesh, base, faces, AUTO_UP.get(Path(config.mesh).suffix.lower(), "Z"))
+    return PickInputs(mesh, base, faces, FILE_UP.get(Path(config.mesh).suffix.lower(), "Z"))
 
 
 def _read_mesh(array, path: str, keyword: str) -> MeshFile:

@@ -80,7 +80,7 @@ PICK_PREVIEW = 128  # VDM pixels the preview renders at most: 12 views of a 512 
 def save_pick(brush: Brush, outputs: RunFolder) -> None:
     """The brush, its TOML and its preview, then OUT.status.json ``done`` (a pick is one bake: it has
     no iterations to follow); the preview rendered first, so a failure writes nothing."""
-    from ..files import write_png
+    from ..exchange.images import write_png
     from ..runs.folder import DONE
     from ..vdm import resample
 

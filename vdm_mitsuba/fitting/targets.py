@@ -7,9 +7,9 @@ import numpy as np
 
 from ..config import FitConfig
 from ..errors import InputError
-from ..files import read_exr
+from ..exchange.images import read_exr
+from ..exchange.meshes import MESH_SUFFIXES, MeshFile, mesh_from_arrays, read_mesh_file
 from ..grid import grid_faces, vdm_to_vertices
-from ..meshes import MESH_SUFFIXES, MeshFile, mesh_from_arrays, read_mesh_file
 from ..vdm import check_vdm
 from .frame import Frame, read_frame
 

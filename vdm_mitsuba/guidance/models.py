@@ -16,11 +16,11 @@ from diffusers import AutoencoderKL, DDPMScheduler, UNet2DConditionModel
 from transformers import CLIPTextModel, CLIPTokenizer
 
 from .. import hub
+from ..diffusion import DEFAULT_MODEL, DOWNLOAD_BYTES, HUB_FILES, ORIGINAL_MODEL, ORIGINAL_UNET
 from ..errors import InputError, say
 from ..hub import quiet_loading, resolve_model
 from ..wording import Words, hint, named
 from . import defaults
-from .defaults import DEFAULT_MODEL, DOWNLOAD_BYTES, HUB_FILES, ORIGINAL_MODEL, ORIGINAL_UNET
 
 # Each diffusers subfolder, the file that proves it is there, and how to load it.
 _PARTS = {

@@ -20,9 +20,9 @@ import re
 import sys
 from pathlib import Path
 
+from ..diffusion import GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT, TEMPLATE
 from ..errors import InputError
 from ..wording import Words, hint, named
-from .defaults import GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT, TEMPLATE
 
 _OPERATORS = re.compile(r"\.(blend|and|add|swap|attend)\(|\b(with|use)Lora\(")
 _ESCAPED = re.compile(r"\\[()\"]")
@@ -152,7 +152,7 @@ def check_length(tokenizer, pieces: list[str], flag: str, prompt: str, templated
 
 
 def check_inputs(name: str, prompt: str, cfg_scale: float = 100.0, negative_prompt: str = NEGATIVE_PROMPT) -> None:
-    """The checks of ``make_guidance`` that need no model (vdm_mitsuba.runs.checks.check_run makes them
+    """The checks of ``make_guidance`` that need no model (vdm_mitsuba.jobs.checks.check_run makes them
     before any run): the guidance name, the scale, the prompt and its weighting syntax. Each error
     names the API keyword (the CLI names the flag)."""
     if name not in GUIDANCE_NAMES:

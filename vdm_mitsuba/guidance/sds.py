@@ -10,11 +10,11 @@ import math
 import torch
 import torch.nn.functional as F
 
+from ..diffusion import DEFAULT_MODEL, NEGATIVE_PROMPT
 from ..errors import InputError, say
 from ..step import Step
 from ..wording import Words, bare
 from . import prompts
-from .defaults import DEFAULT_MODEL, NEGATIVE_PROMPT
 from .models import DiffusionComponents
 
 

@@ -1,3 +1,3 @@
-"""Runs of a stage as jobs: the run folder every door reads (folder), the one check before any
-run (checks), a recorded run with its status file (recorded), and many brushes from a prompt
-file (prompt_file, batch), here or on Ray."""
+"""A run's folder, below the stages: the files a run writes and every door reads (brush,
+settings, status, snapshots, checkpoint, stop), and the job driver around a stage's run
+(checkpoints, stops and signals, the thread count)."""

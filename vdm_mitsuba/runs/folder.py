@@ -5,7 +5,7 @@ it runs it can write snapshots (OUT_snapshots/iter_NNNNNN.exr and .png) and keep
 (OUT.checkpoint.npz, or the one given) at each snapshot and whenever it stops early: Ctrl-C,
 SIGTERM or a stop file OUT.stop (``RunFolder.request_stop``: any process, on any system) finish
 the current iteration, save the checkpoint and raise ``Interrupted``; resuming continues from
-it to the same result as an uninterrupted run. A recorded run (vdm_mitsuba.runs.recorded: every
+it to the same result as an uninterrupted run. A recorded run (vdm_mitsuba.jobs.recorded: every
 run with an ``out``, whichever door started it) keeps OUT.status.json (``Status``) as it goes,
 and a batch's or the studio's a preview OUT.png; ``RunFolder`` names them all.
 """
@@ -26,7 +26,8 @@ import numpy as np
 from ..brush import Brush
 from ..config import RunConfig
 from ..errors import InputError, Interrupted
-from ..files import atomic_path, check_output_path, write_exr, write_png
+from ..exchange.atomic import atomic_path, check_output_path
+from ..exchange.images import write_exr, write_png
 from ..grid import grid_faces, vdm_to_vertices
 from ..initial import initial_vdm, load_mask
 from ..vdm import resample

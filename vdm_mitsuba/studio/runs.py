@@ -25,10 +25,10 @@ from pathlib import Path
 from .. import api
 from ..config import RunConfig
 from ..errors import InputError, Interrupted, speaking, spoken
-from ..files import atomic_path
+from ..exchange.atomic import atomic_path
+from ..jobs.recorded import recorded_run
 from ..naming import slug
 from ..runs.folder import DONE, ENDED, FAILED, INTERRUPTED, QUEUED, RUNNING, RunFolder
-from ..runs.recorded import recorded_run
 from ..wording import Namer
 
 REQUEST = ("id", "command", "snapshot_every", "half", "title", "route")  # what run.json holds

@@ -18,10 +18,11 @@ from ..brush import Brush
 from ..clip import DEFAULT_CLIP
 from ..config import FOLDER_OPTIONS, resolve_config, run_options
 from ..errors import InputError
-from ..files import atomic_path, write_exr, write_png
+from ..exchange.atomic import atomic_path
+from ..exchange.images import write_exr, write_png
 from ..initial import initial_shape, region_mask
+from ..jobs.checks import check_run
 from ..naming import RESOLUTIONS, slug, tool_resolution
-from ..runs.checks import check_run
 from ..runs.folder import DONE, INTERRUPTED, QUEUED, RUNNING
 from ..shape import CANVAS, ShapeRequest, painted_region, strokes_height
 from ..wording import Words, by_label
@@ -130,7 +131,7 @@ class StudioService:
         size Blender's VDM Brush Baker does not write is resampled to one, as the 3D-Coat export is."""
         import zipfile
 
-        from ..blender.library import write_library
+        from ..assets.library import write_library
 
         run, exr = self.finished(run_id), self.named(run_id)
         self.named(run_id, ".toml")  # beside the EXR: the library names a generated brush by its prompt

@@ -10,10 +10,10 @@ import numpy as np
 from ..brush import Brush
 from ..config import FOLDER_OPTIONS, SNAPSHOT_EVERY, run_options
 from ..errors import InputError
+from ..exchange.meshes import MESH_SUFFIXES
 from ..guidance.prompts import check_guidance_prompt, weighted_fragments
 from ..initial import load_initial_vdm, region_mask
-from ..meshes import MESH_SUFFIXES
-from ..runs.checks import check_target
+from ..jobs.checks import check_target
 from ..runs.folder import QUEUED, RUNNING
 from ..shape import CANVAS, MAX_STRENGTH, ShapeRequest
 from .canvas import shape_canvas

@@ -3,8 +3,8 @@ colours, so it reads the same in any viewer and against the page) with an axis m
 corner, red +X (the way a lean of 0 degrees points), green +Y, blue +Z (the normal)."""
 import numpy as np
 
-from ..meshes import write_glb
-from ..stamp import vertex_normals
+from ..exchange.meshes import write_glb
+from ..meshes import vertex_normals
 
 CLAY = np.array([0.80, 0.74, 0.68])  # base colour: a warm grey, as sculpting clay
 LIGHT = np.array([-0.45, 0.35, 0.82]) / np.linalg.norm([-0.45, 0.35, 0.82])  # from up, left, behind

@@ -9,7 +9,7 @@ command when one ends and hands the run to ``finish`` (in Blender's main thread)
 has succeeded.
 
 A command that runs into a run folder (``generate`` and ``fit`` with ``--out OUT.exr``) says
-where it stands in OUT.status.json (vdm_mitsuba.runs.recorded): state, iteration, total, loss,
+where it stands in OUT.status.json (vdm_mitsuba.jobs.recorded): state, iteration, total, loss,
 the latest snapshot, the checkpoint, and the reason when it failed; a stop file OUT.stop asks
 it to stop after its iteration with its checkpoint saved, from this Blender or another, on any
 system (built.json names both files). A command refused on bad input writes the error's fields

@@ -1,5 +1,5 @@
 """What the add-on reads from and adds to the open file: the sculpt as a mesh file, a vertex
-group as a region mask, and brushes (blender/assets.py's settings, shipped as blender_assets.py,
+group as a region mask, and brushes (assets/in_blender.py's settings, shipped as blender_assets.py,
 packed, marked as assets).
 
 Facts this relies on (bpy 5.0.1): Blender's PLY exporter applies the object's modifiers and

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 
 KINDS = {b"v": "vertex", b"vt": "texture coordinate", b"vn": "normal"}  # what a corner's numbers name
 CORNER = re.compile(rb"(-?\d+)(?:/(-?\d*)(?:/(-?\d*))?)?")  # v, v/vt, v//vn or v/vt/vn

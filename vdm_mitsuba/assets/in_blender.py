@@ -3,10 +3,10 @@
 This file runs under the Python that has ``bpy`` (Blender 5.0.1 from PyPI, in a venv of its own
 since bpy pins numpy<2), so it imports only bpy, numpy and the standard library:
 
-- ``blender-brush`` copies ``make_vdm_brush`` into the script it writes (blender/library.py), and the
+- ``blender-brush`` copies ``make_vdm_brush`` into the script it writes (assets/library.py), and the
   Blender extension ships this file and calls ``make_brush_asset`` (blender/addon/scene.py),
   so the brush settings have this one definition;
-- ``blender-library`` runs ``BLENDER_PYTHON -P blender/assets.py SPEC.json`` (``-P`` keeps this
+- ``blender-library`` runs ``BLENDER_PYTHON -P assets/in_blender.py SPEC.json`` (``-P`` keeps this
   package's folder off sys.path). SPEC names ``library`` (an existing .blend to add to, or null),
   ``save`` (where to write the result) and ``brushes``: each a ``name``, ``source`` (the EXR the
   brush is made from, absolute), ``exr`` (the exported brush, packed into the file), ``preview``

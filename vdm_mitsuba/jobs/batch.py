@@ -1,16 +1,16 @@
 """Many brushes from a list of prompts: one after another here, or one Ray task per brush.
 
-    from vdm_mitsuba.runs.batch import run_batch
-    from vdm_mitsuba.runs.prompt_file import read_prompts
+    from vdm_mitsuba.jobs.batch import run_batch
+    from vdm_mitsuba.jobs.prompt_file import read_prompts
     rows = run_batch(read_prompts("prompts.txt"), "out/horns", iterations=2000, device="cuda", ray="10.0.0.5:6379")
 
-A prompt file (vdm_mitsuba.runs.prompt_file) holds one prompt a line, each with its own run options
+A prompt file (vdm_mitsuba.jobs.prompt_file) holds one prompt a line, each with its own run options
 after a ``|`` if it has any.
 
 Under DIR each brush gets NAME.exr, NAME.toml (its resolved settings: ``generate --config
 NAME.toml`` remakes it), NAME.png (``Brush.preview``), its snapshots and, while it runs,
 NAME.checkpoint.npz, and NAME.status.json (a recorded run's status: state, iteration, total,
-pid; vdm_mitsuba.runs.recorded); NAME is a slug of the prompt. DIR/results.json and results.md get a
+pid; vdm_mitsuba.jobs.recorded); NAME is a slug of the prompt. DIR/results.json and results.md get a
 row per finished brush (``eval``'s figures
 without CLIP, its seconds). A rerun keeps finished brushes (EXR, TOML and PNG present) and
 continues interrupted ones from their checkpoints, to the brush an uninterrupted run makes.
@@ -33,9 +33,9 @@ from typing import Callable
 
 from ..config import SNAPSHOT_EVERY, RunConfig, resolve_config
 from ..errors import InputError
-from ..files import check_output_path
+from ..exchange.atomic import check_output_path
+from ..runs.folder import RunFolder
 from ..wording import Words, bare, setting
-from .folder import RunFolder
 from .prompt_file import Entry, absolute
 
 RETRIES = 3  # times a brush whose worker died is started again (from its checkpoint)
@@ -61,7 +61,7 @@ def entry_configs(entries: list[Entry], config=None, **options) -> list[RunConfi
 def brush_row(entry: Entry, exr: Path, seconds: float | None) -> dict:
     """The results row of finished brush ``exr``: ``eval``'s figures (no CLIP score), its seconds."""
     from ..evaluation import evaluate_vdm
-    from ..files import read_exr
+    from ..exchange.images import read_exr
 
     figures = evaluate_vdm(read_exr(exr), entry.prompt, None, note="not scored: vdm-mitsuba eval --clip")
     return {"brush": entry.name, "where": entry.where, "seconds": seconds, **figures}
@@ -123,7 +123,7 @@ _GUIDES = {}  # in a worker process: (model, device, precision) -> the Guide its
 
 
 def _worker_guide(config: RunConfig):
-    from ..api import cached_guide
+    from ..generating import cached_guide
 
     return cached_guide(config, _GUIDES)
 
@@ -248,7 +248,7 @@ def run_batch(entries: list[Entry], out, *, ray: str | None = None, library=None
             run_on_ray(cluster, [(entries[k], configs[k]) for k in pending], folder, half, snapshot_every,
                        lambda entry, row: finished(index[entry.name], row))
         elif pending:
-            from ..api import load_guide
+            from ..generating import load_guide
 
             g, device = configs[pending[0]].guidance, configs[pending[0]].render.device
             guide = load_guide(g.model, device=device, precision=g.precision)  # once, for every brush
@@ -258,7 +258,7 @@ def run_batch(entries: list[Entry], out, *, ray: str | None = None, library=None
                 finished(k, make_brush(entries[k], configs[k], folder, guide, half, snapshot_every, each))
     # 4. Library: the finished brushes as one Blender asset library.
     if library is not None:
-        from ..blender.library import write_library
+        from ..assets.library import write_library
 
         written = write_library([folder / f"{entry.name}.exr" for entry in entries], library)
         report(f"wrote {written.path} ({len(written.brushes)} brushes); in Blender add {written.path.parent.resolve()} "
@@ -288,7 +288,7 @@ def check_outputs(entries: list[Entry], out, library) -> tuple[Path, Path | None
 
 def check_library_sizes(entries: list[Entry], configs: list[RunConfig]) -> None:
     """Refuses brushes a library cannot hold: it holds them at the sizes Blender's baker writes."""
-    from ..export import check_export_resolution
+    from ..exchange.export import check_export_resolution
 
     for entry, run in zip(entries, configs, strict=True):
         try:

@@ -1,4 +1,4 @@
-"""Files on disk: VDM EXRs, PNG images and atomic writes.
+"""Image files: VDM EXRs and PNG images, written atomically (exchange.atomic).
 
 Blender's VDM Brush Baker writes square RGB EXRs with ZIP compression, half float by default
 and float32 optionally (SPEC section 3); we write float32 by default so nothing is rounded.
@@ -14,50 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .vdm import check_vdm
+from ..errors import InputError
+from ..vdm import check_vdm
+from .atomic import atomic_path
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-
-
-def check_output_path(path) -> Path:
-    """``path`` as a Path whose folder exists or can be made (``atomic_path`` makes it); raises
-    InputError when a part of it is a file or the nearest folder that exists is not writable."""
-    path = Path(path)
-    existing = next(p for p in path.parents if p.exists())
-    if not existing.is_dir():
-        raise InputError(f"{path}: {existing} is a file, not a folder")
-    folder = new_folder(path)
-    if folder is not None and not os.access(existing, os.W_OK):
-        raise InputError(f"{path}: cannot make the folder {folder} in {existing} (not writable)")
-    return path
-
-
-def new_folder(path) -> Path | None:
-    """The outermost folder of output ``path`` that does not exist yet (writing makes it), or None."""
-    missing = [p for p in Path(path).parents if not p.exists()]
-    return missing[-1] if missing else None
-
-
-@contextlib.contextmanager
-def atomic_path(path):
-    """Yields a temporary path beside ``path`` that replaces it only if the block finishes.
-
-    A crash or Ctrl-C inside the block leaves neither a half-written file nor the temporary one.
-    """
-    path = check_output_path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would hide the result from other users
-    try:
-        yield Path(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def write_exr(path, vdm: np.ndarray, half: bool = False) -> Path:

@@ -1,4 +1,5 @@
-"""The guidance's constants: the authors' model, prompt template and negative prompt, and the choices."""
+"""The text guidance's facts that run options name (below the guidance, which builds on them): the
+authors' model and its files, the prompt template and negative prompt, and the choices."""
 
 # The authors use stabilityai/stable-diffusion-2-1-base, which Stability AI withdrew from the hub
 # around 13 November 2025; the mirror diffusers' ecosystem moved to holds the same files. Both ids

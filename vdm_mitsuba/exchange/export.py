@@ -8,14 +8,15 @@ from pathlib import Path
 
 import numpy as np
 
-from . import axes
-from .errors import InputError
-from .files import check_output_path, read_exr, write_exr
-from .grid import grid_faces, grid_uvs, vdm_to_vertices
+from .. import axes
+from ..errors import InputError
+from ..grid import grid_faces, grid_uvs, vdm_to_vertices
+from ..naming import RESOLUTIONS
+from ..vdm import border_pixels, pixel_positions, resample
+from ..wording import Words, bare, hint
+from .atomic import check_output_path
+from .images import read_exr, write_exr
 from .meshes import write_obj, write_ply
-from .naming import RESOLUTIONS
-from .vdm import border_pixels, pixel_positions, resample
-from .wording import Words, bare, hint
 
 
 def check_export_resolution(resolution: int) -> int:

@@ -28,9 +28,10 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import InputError
-from ..files import atomic_path, check_output_path, read_exr
 from ..naming import brush_name
-from . import assets
+from . import in_blender as assets
+from .atomic import atomic_path, check_output_path
+from .images import read_exr
 
 TEMPLATE = '''\
 # Made by vdm-mitsuba blender-brush: creates the VDM sculpt brush {name!r} from
@@ -177,8 +178,9 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
     absolute path) is updated under its own name; a new brush whose name is taken gets Blender's
     next free one (``horn.001``): no brush replaces another.
     """
-    from ..evaluation import brush_prompt, shaded_renders
-    from ..export import export_brush
+    from ..config import brush_prompt
+    from ..preview import shaded_renders
+    from .export import export_brush
 
     out = check_output_path(out)
     if out.suffix != ".blend":

@@ -16,7 +16,7 @@ before the run, as everything else is.
 from ..brush import Brush
 from ..config import RunConfig
 from ..errors import InputError, Interrupted
-from .folder import DONE, FAILED, INTERRUPTED, RUNNING, Callback, RunFolder
+from ..runs.folder import DONE, FAILED, INTERRUPTED, RUNNING, Callback, RunFolder
 
 
 def recorded_run(command: str, config: RunConfig, folder: RunFolder, guide=None,
