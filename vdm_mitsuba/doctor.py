@@ -9,9 +9,8 @@ import subprocess
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from . import hub
+from . import diffusion, hub
 from .errors import InputError
-from .guidance import defaults
 
 SETUP = "bash scripts/setup.sh"
 
@@ -97,23 +96,23 @@ def _size(folder: Path) -> int:
 
 def diffusion_model(item: str) -> Finding:
     """The default model's cache copy and its remembered SHA256 check (the old id's when only it is cached)."""
-    for model in (defaults.DEFAULT_MODEL, defaults.ORIGINAL_MODEL):
-        folder = hub.cached_copy(model, defaults.HUB_FILES)
-        unet = folder / defaults.ORIGINAL_UNET if folder else None
+    for model in (diffusion.DEFAULT_MODEL, diffusion.ORIGINAL_MODEL):
+        folder = hub.cached_copy(model, diffusion.HUB_FILES)
+        unet = folder / diffusion.ORIGINAL_UNET if folder else None
         if unet is None or not unet.is_file():
             continue
         found = f"{model} cached ({_size(folder) / 1e9:.2f} GB in {hub.hub_cache()})"
         checked = hub.remembered_sha256(unet, hub.cache_folder(model) / hub.CHECKS)
         if checked is None:
             return Finding(item, True, f"{found}; its UNet's SHA256 is checked at its first use (once)")
-        if checked != defaults.ORIGINAL_UNET_SHA256:
+        if checked != diffusion.ORIGINAL_UNET_SHA256:
             return Finding(item, False, f"{found}; its UNet's SHA256 {checked} is not the original's: generate "
                                         "refuses it", f"delete {hub.cache_folder(model)} and run generate with network")
-        use = "" if model == defaults.DEFAULT_MODEL else f" (with --model {model})"
+        use = "" if model == diffusion.DEFAULT_MODEL else f" (with --model {model})"
         return Finding(item, True, f"{found}; UNet SHA256 checked: the original weights{use}")
-    return Finding(item, False, f"{defaults.DEFAULT_MODEL} not in the Hugging Face cache ({hub.hub_cache()})",
-                   f"the first generate with network fetches it ({defaults.DOWNLOAD_BYTES / 1e9:.1f} GB, checked "
-                   f"by SHA256); or copy {hub.cache_folder(defaults.DEFAULT_MODEL).name} from a machine that has "
+    return Finding(item, False, f"{diffusion.DEFAULT_MODEL} not in the Hugging Face cache ({hub.hub_cache()})",
+                   f"the first generate with network fetches it ({diffusion.DOWNLOAD_BYTES / 1e9:.1f} GB, checked "
+                   f"by SHA256); or copy {hub.cache_folder(diffusion.DEFAULT_MODEL).name} from a machine that has "
                    "it into that cache")
 
 
@@ -163,8 +162,8 @@ def disk(item: str) -> Finding:
     cache = hub.hub_cache()
     folder = next(parent for parent in (cache, *cache.parents) if parent.exists())
     free = shutil.disk_usage(folder).free
-    cached = hub.cached_copy(defaults.DEFAULT_MODEL, defaults.HUB_FILES)
-    need = 0 if cached and (cached / defaults.ORIGINAL_UNET).is_file() else defaults.DOWNLOAD_BYTES
+    cached = hub.cached_copy(diffusion.DEFAULT_MODEL, diffusion.HUB_FILES)
+    need = 0 if cached and (cached / diffusion.ORIGINAL_UNET).is_file() else diffusion.DOWNLOAD_BYTES
     return disk_finding(item, cache, free, need)
 
 
