@@ -79,11 +79,11 @@ def paper_cache(tiny_model, tmp_path, monkeypatch):
     for the original's. Returns the repo folder."""
     from huggingface_hub import constants
 
+    from vdm_mitsuba import diffusion
     from vdm_mitsuba.diffusion import DEFAULT_MODEL, ORIGINAL_UNET
-    from vdm_mitsuba.guidance import defaults
 
     monkeypatch.setattr(constants, "HF_HUB_CACHE", str(tmp_path))
-    monkeypatch.setattr(defaults, "ORIGINAL_UNET_SHA256", sha256(tiny_model / ORIGINAL_UNET))
+    monkeypatch.setattr(diffusion, "ORIGINAL_UNET_SHA256", sha256(tiny_model / ORIGINAL_UNET))
     return put_in_cache(tiny_model, tmp_path, DEFAULT_MODEL)
 def _free_port() -> int:
     import socket

@@ -11,10 +11,10 @@ from pathlib import Path
 
 from conftest import REPO, REVISION, sha256
 
+from vdm_mitsuba import diffusion
 from vdm_mitsuba.backend import find_libllvm, llvm_version
 from vdm_mitsuba.diffusion import DEFAULT_MODEL
 from vdm_mitsuba.doctor import Finding, diffusion_model, disk_finding
-from vdm_mitsuba.guidance import defaults
 
 ITEMS = ["LLVM (Dr.Jit's llvm backend)", "Mitsuba llvm_ad_rgb (--device cpu)", "Mitsuba cuda_ad_rgb (--device cuda)",
          "diffusion model (generate)", "CLIP model (eval)", "Blender (blender-library, the extension)",
@@ -134,8 +134,8 @@ def test_doctor_reads_the_remembered_check(paper_cache, monkeypatch):
     assert not (paper_cache / "vdm-mitsuba-sha256.json").exists()  # the doctor hashes nothing
     load_components(DEFAULT_MODEL)
     assert diffusion_model(ITEMS[3]) == Finding(ITEMS[3], True, f"{cached}; UNet SHA256 checked: the original weights")
-    monkeypatch.setattr(defaults, "ORIGINAL_UNET_SHA256", "0" * 64)
-    digest = sha256(paper_cache / "snapshots" / REVISION / defaults.ORIGINAL_UNET)
+    monkeypatch.setattr(diffusion, "ORIGINAL_UNET_SHA256", "0" * 64)
+    digest = sha256(paper_cache / "snapshots" / REVISION / diffusion.ORIGINAL_UNET)
     assert diffusion_model(ITEMS[3]) == Finding(ITEMS[3], False, f"{cached}; its UNet's SHA256 {digest} is not the "
                                         "original's: generate refuses it",
                                         f"delete {paper_cache} and run generate with network")
@@ -143,7 +143,7 @@ def test_doctor_reads_the_remembered_check(paper_cache, monkeypatch):
 
 def test_disk_short_of_the_download():
     cache = Path("/cache")
-    assert disk_finding("disk", cache, 2_000_000_000, defaults.DOWNLOAD_BYTES) == Finding(
+    assert disk_finding("disk", cache, 2_000_000_000, diffusion.DOWNLOAD_BYTES) == Finding(
         "disk", False, "2.0 GB free for /cache; the default model's download needs 5.2 GB",
         "free space there, or set HF_HOME to a folder on a larger disk")
     assert disk_finding("disk", cache, 9_000_000_000, 0).ok

@@ -13,11 +13,9 @@ import torch
 from diffusers import DDPMScheduler
 
 from vdm_mitsuba.config import GuidanceConfig
+from vdm_mitsuba.diffusion import DEFAULT_MODEL, NEGATIVE_PROMPT, TEMPLATE
 from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.guidance import (
-    DEFAULT_MODEL,
-    NEGATIVE_PROMPT,
-    TEMPLATE,
     distillation_loss,
     load_components,
     make_guidance,

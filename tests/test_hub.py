@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 from conftest import REVISION, put_in_cache, sha256
 
+from vdm_mitsuba import diffusion
 from vdm_mitsuba.diffusion import DEFAULT_MODEL, ORIGINAL_MODEL, ORIGINAL_UNET, ORIGINAL_UNET_SHA256
 from vdm_mitsuba.errors import InputError
-from vdm_mitsuba.guidance import defaults
 
 
 def test_cache_layout_is_what_huggingface_hub_reads(tiny_model, tmp_path):
@@ -140,7 +140,7 @@ def load(model: str, capsys) -> list[str]:
 
 
 def test_matching_copy_is_used_and_hashed_once(paper_cache, tiny_model, capsys):
-    digest = defaults.ORIGINAL_UNET_SHA256
+    digest = diffusion.ORIGINAL_UNET_SHA256
     blob = (paper_cache / "snapshots" / REVISION / ORIGINAL_UNET).resolve()
     size = blob.stat().st_size
     assert load(DEFAULT_MODEL, capsys) == [
@@ -163,10 +163,10 @@ def test_matching_copy_is_used_and_hashed_once(paper_cache, tiny_model, capsys):
 
 def test_old_id_cached_copy_is_used_only_when_it_matches(paper_cache, tiny_model, capsys, tmp_path, monkeypatch):
     repo = put_in_cache(tiny_model, tmp_path, ORIGINAL_MODEL)
-    digest = defaults.ORIGINAL_UNET_SHA256
+    digest = diffusion.ORIGINAL_UNET_SHA256
     assert load(ORIGINAL_MODEL, capsys)[-1] == (f"model {ORIGINAL_MODEL}: the original {ORIGINAL_MODEL} weights "
                                                 f"(UNet SHA256 {digest[:12]}...)")
-    monkeypatch.setattr(defaults, "ORIGINAL_UNET_SHA256", "0" * 64)
+    monkeypatch.setattr(diffusion, "ORIGINAL_UNET_SHA256", "0" * 64)
     with pytest.raises(InputError) as refusal:
         load(ORIGINAL_MODEL, capsys)
     assert str(refusal.value) == (

@@ -28,10 +28,10 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import InputError
+from ..exchange.atomic import atomic_path, check_output_path
+from ..exchange.images import read_exr
 from ..naming import brush_name
 from . import in_blender as assets
-from .atomic import atomic_path, check_output_path
-from .images import read_exr
 
 TEMPLATE = '''\
 # Made by vdm-mitsuba blender-brush: creates the VDM sculpt brush {name!r} from
@@ -179,8 +179,8 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
     next free one (``horn.001``): no brush replaces another.
     """
     from ..config import brush_prompt
+    from ..exchange.export import export_brush
     from ..preview import shaded_renders
-    from .export import export_brush
 
     out = check_output_path(out)
     if out.suffix != ".blend":

@@ -5,13 +5,11 @@
     loss = loss_term(step)          # step: vdm_mitsuba.step.Step
 
 ``tiny_components(seed)`` gives random SD-shaped components for tests and dry runs. The names
-below are imported on first use, so the constants (``defaults``) cost no diffusers import.
+below are imported on first use; the constants run options name are in vdm_mitsuba.diffusion.
 """
 import importlib
 
 _PUBLIC = {
-    "DEFAULT_MODEL": "defaults", "GUIDANCE_NAMES": "defaults", "NEGATIVE_PROMPT": "defaults",
-    "MAX_CFG_SCALE": "defaults", "PRECISIONS": "defaults", "TEMPLATE": "defaults",
     "DiffusionComponents": "models", "load_components": "models", "model_dtype": "models",
     "CSD": "sds", "check_inputs": "prompts", "SDS": "sds", "ScoreDistillation": "sds",
     "distillation_loss": "sds",

@@ -15,12 +15,11 @@ import torch
 from diffusers import AutoencoderKL, DDPMScheduler, UNet2DConditionModel
 from transformers import CLIPTextModel, CLIPTokenizer
 
-from .. import hub
+from .. import diffusion, hub
 from ..diffusion import DEFAULT_MODEL, DOWNLOAD_BYTES, HUB_FILES, ORIGINAL_MODEL, ORIGINAL_UNET
 from ..errors import InputError, say
 from ..hub import quiet_loading, resolve_model
 from ..wording import Words, hint, named
-from . import defaults
 
 # Each diffusers subfolder, the file that proves it is there, and how to load it.
 _PARTS = {
@@ -57,7 +56,7 @@ class DiffusionComponents:
 
 def _refusal(model: str, whose: str, found: str) -> InputError:
     return InputError(Words(named("model", model), f": {whose} has SHA256 {found}, expected "
-                            f"{defaults.ORIGINAL_UNET_SHA256} (the original {ORIGINAL_MODEL} weights); to use other "
+                            f"{diffusion.ORIGINAL_UNET_SHA256} (the original {ORIGINAL_MODEL} weights); to use other "
                             "weights on purpose, pass ", hint("model", text="ID"),
                             " (their hub id or folder; used unchecked)"))
 
@@ -65,7 +64,7 @@ def _refusal(model: str, whose: str, found: str) -> InputError:
 def _check_hub(model: str) -> None:
     """Refuses, before 3.46 GB are fetched, a hub copy whose UNet the hub lists with another SHA256."""
     found = hub.hub_sha256(model, ORIGINAL_UNET)
-    if found is not None and found != defaults.ORIGINAL_UNET_SHA256:
+    if found is not None and found != diffusion.ORIGINAL_UNET_SHA256:
         raise _refusal(model, f"the hub's {ORIGINAL_UNET} (nothing was downloaded)", found)
 
 
@@ -77,7 +76,7 @@ def _check_unet(model: str, folder: Path) -> str:
         say(Words(named("model", model), ": checking its UNet's SHA256 against the original weights "
                   f"({unet.stat().st_size / 1e9:.2f} GB, once)"))
     found, remembered = hub.sha256_once(unet, record)
-    if found != defaults.ORIGINAL_UNET_SHA256:
+    if found != diffusion.ORIGINAL_UNET_SHA256:
         raise _refusal(model, f"the cached {unet}", found)
     return Words(named("model", model), f": the original {ORIGINAL_MODEL} weights (UNet SHA256 {found[:12]}..."
                  f"{', checked before' if remembered else ''})")
