@@ -1,10 +1,12 @@
-"""Import circles among the package's modules, function-level imports included:
+"""Import circles among the package's modules and its parts, and imports that run up its layers,
+function-level imports included:
 
     .venv/bin/python scripts/import_circles.py [REV]     # REV: the working tree when absent
 
-Prints each circle (a strongly connected group of modules that import one another, directly or
-through others) on a line, or "no import circle"; exits 1 when there is one. tests/test_layout.py
-holds the working tree to none.
+A part is a top-level module or a first-level subpackage. Prints each circle (a strongly
+connected group of modules, or of parts, that import one another, directly or through others)
+and each import from a part to one in a layer above it (LAYERS), or "no import circle"; exits 1
+when there is one. tests/test_layout.py holds the working tree to none.
 """
 import argparse
 import ast
@@ -78,23 +80,72 @@ def circles(graph: dict[str, set[str]]) -> list[list[str]]:
     return sorted(groups)
 
 
-def package_circles(rev: str | None = None) -> list[list[str]]:
-    texts = sources(rev)
+# The package's layers, lowest first; a part imports only parts of its own layer or below. Parts not
+# named are the core: arrays, conventions, files (exchange), the renderer, the solver and the loop.
+LAYERS = (
+    ("core", set()),
+    ("models", {"guidance", "clip"}),  # the diffusion and CLIP models, and the score-distillation terms
+    ("brushes", {"evaluation", "brush"}),  # a finished brush and its figures
+    ("runs", {"runs"}),  # the run folder and the job driver around a stage's run
+    ("stages", {"fitting", "generating"}),  # fit, pick, harvest; generate (the guidance's run)
+    ("jobs", {"jobs"}),  # the table of stages, the check before a run, recorded runs, batches
+    ("doors", {"api", "cli", "studio", "blender", "doctor"}),
+)
+
+
+def module_graph(texts: dict[str, str]) -> dict[str, set[str]]:
+    """{module: the package's modules it imports} of ``sources``' texts."""
     known = set(texts) - {"vdm_mitsuba"}  # the package's __init__ imports its names lazily
     packages = {name for name in texts if any(other.startswith(name + ".") for other in texts)}
-    graph = {m: imports(m, t, known, m in packages) for m, t in texts.items() if m in known}
-    return circles(graph)
+    return {m: imports(m, t, known, m in packages) for m, t in texts.items() if m in known}
+
+
+def part(module: str) -> str:
+    """The part ``module`` lies in: 'vdm_mitsuba.fitting.pick' -> 'fitting', 'vdm_mitsuba.grid' -> 'grid'."""
+    return module.split(".")[1]
+
+
+def part_graph(graph: dict[str, set[str]]) -> dict[str, set[str]]:
+    parts = {part(m): set() for m in graph}
+    for module, imported in graph.items():
+        parts[part(module)] |= {part(m) for m in imported} - {part(module)}
+    return parts
+
+
+def layer(name: str) -> int:
+    return next((k for k, (_, parts) in enumerate(LAYERS) if name in parts), 0)
+
+
+def upward_imports(graph: dict[str, set[str]]) -> list[tuple[str, str]]:
+    """(module, module it imports) for each import from a part to a part of a higher layer."""
+    return sorted((m, o) for m, imported in graph.items() for o in imported if layer(part(o)) > layer(part(m)))
+
+
+def package_circles(rev: str | None = None, texts: dict[str, str] | None = None) -> list[list[str]]:
+    """The circles among modules and among parts of the package at ``rev`` (or of ``texts``,
+    {module: source})."""
+    graph = module_graph(sources(rev) if texts is None else texts)
+    return circles(graph) + circles(part_graph(graph))
+
+
+def package_upward(rev: str | None = None, texts: dict[str, str] | None = None) -> list[tuple[str, str]]:
+    """The imports up a layer of the package at ``rev`` (or of ``texts``)."""
+    return upward_imports(module_graph(sources(rev) if texts is None else texts))
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("rev", nargs="?", default=None)
-    found = package_circles(parser.parse_args().rev)
+    rev = parser.parse_args().rev
+    found, upward = package_circles(rev), package_upward(rev)
     for group in found:
         print(" <-> ".join(group))
-    if not found:
-        print("no import circle")
-    return 1 if found else 0
+    for module, imported in upward:
+        print(f"{module} -> {imported}: up from layer {LAYERS[layer(part(module))][0]} to "
+              f"{LAYERS[layer(part(imported))][0]}")
+    if not found and not upward:
+        print("no import circle, no import up a layer")
+    return 1 if found or upward else 0
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 import numpy as np
 
 from vdm_mitsuba.api import fit_from_config
-from vdm_mitsuba.config import COMMAND_DEFAULTS, FitConfig, GridConfig, OptimConfig, RenderConfig, RunConfig
+from vdm_mitsuba.config import COMMANDS, FitConfig, GridConfig, OptimConfig, RenderConfig, RunConfig
 from vdm_mitsuba.exchange.images import write_exr
 from vdm_mitsuba.exchange.meshes import write_ply
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
@@ -31,7 +31,7 @@ def distance(vdm, target):
                                       displaced, displaced)
 
 
-LAM, NORMAL_SPACE = COMMAND_DEFAULTS["fit"]["optim"]["lam"], COMMAND_DEFAULTS["fit"]["render"]["normal_space"]
+LAM, NORMAL_SPACE = COMMANDS["fit"].defaults["optim"]["lam"], COMMANDS["fit"].defaults["render"]["normal_space"]
 
 
 def fit(tmp_path, target, match, iterations, lr, resolution=32, views=4):

@@ -18,7 +18,7 @@ __version__ = "0.1.0"
 _PUBLIC = {
     "Brush": "brush", "Guide": "api", "load_guide": "api", "generate": "api", "fit": "api", "pick": "api",
     "evaluate": "evaluation", "RunConfig": "config", "run_options": "config", "InputError": "errors",
-    "Interrupted": "errors", "check_run": "jobs.checks", "check_target": "jobs.checks",
+    "Interrupted": "errors", "check_run": "jobs.checks", "check_target": "jobs.stages",
     "initial_shape": "initial", "region_mask": "initial",
 }
 # No module is named as a public name: importing a submodule sets the package's attribute of its

@@ -28,8 +28,9 @@ from .config import (
 from .errors import InputError
 from .fitting.run import fit_from_config, pick_from_config, save_pick
 from .generating import Guide, cached_guide, generate_from_config, load_guide
-from .jobs.checks import check_run, check_target
+from .jobs.checks import check_run
 from .jobs.recorded import recorded_run
+from .jobs.stages import check_target
 from .runs.folder import Callback, RunFolder
 from .wording import Words, hint
 

@@ -35,15 +35,51 @@ NORMAL_SPACES = ("release", "camera", "world")
 
 
 
+@dataclass
+class Option:
+    """A run option's one definition, which the field's check, the CLI, the studio's forms and the
+    add-on all read: CLI ``flag``, API keyword ``flag`` with dashes as underscores (``--lambda`` ->
+    ``lam``), ``label`` its name for people (a form's field), ``help``, ``choices``, ``invert`` (a
+    switch that sets the field to False), ``limits`` (lowest, highest; None: no limit) and
+    ``open`` (whether each limit itself is refused)."""
+
+    flag: str
+    label: str
+    help: str
+    choices: tuple | None = None
+    invert: bool = False
+    limits: tuple = (None, None)
+    open: tuple = (False, False)
+
+    def within(self, value) -> bool:
+        """Whether ``value`` lies within the limits."""
+        (low, high), (low_open, high_open) = self.limits, self.open
+        return ((low is None or (value > low if low_open else value >= low))
+                and (high is None or (value < high if high_open else value <= high)))
+
+
 def option(default, flag: str, label: str, help: str, choices: tuple = None, invert: bool = False,
-           limits: tuple = (None, None)):
-    """A config field that is also a run option: CLI ``flag``, API keyword ``flag`` with dashes as
-    underscores (``--lambda`` -> ``lam``), ``label`` its name for people (the studio's field).
-    ``invert``: a switch that sets the field to False. ``limits``: the (lowest, highest) value
-    the field's check accepts, for a form's number input (None: no limit; an open bound is
-    refused by the check itself)."""
-    return field(default=default, metadata={"flag": flag, "label": label, "help": help, "choices": choices,
-                                            "invert": invert, "limits": limits})
+           limits: tuple = (None, None), open: tuple = (False, False)):
+    """A config field that is also a run option (``Option``)."""
+    return field(default=default, metadata={"option": Option(flag, label, help, choices, invert, limits, open)})
+
+
+def option_of(section: str, name: str) -> Option | None:
+    """The Option of field ``name`` of config section ``section``, or None for a plain field."""
+    return {f.name: f.metadata.get("option") for f in dataclasses.fields(SECTIONS[section])}[name]
+
+
+def _check_option(config, section: str, name: str, expected: str) -> None:
+    """Field ``name`` of ``config`` checked against its Option: its type (an integer, a finite
+    number, a text), its limits and its choices. ``expected`` may name the limits as {low} and {high}."""
+    spec, value = option_of(section, name), getattr(config, name)
+    kind = {f.name: f.type for f in dataclasses.fields(config)}[name]
+    ok = (isinstance(value, int) and not isinstance(value, bool) if kind is int else _number(value)
+          if kind is float else isinstance(value, kind))
+    ok = ok and (spec.choices is None or value in spec.choices)
+    ok = ok and (kind not in (int, float) or spec.within(value))
+    low, high = spec.limits
+    _require(ok, section, name, value, expected.format(low=low, high=high))
 
 
 def flag_keyword(flag: str) -> str:
@@ -56,8 +92,8 @@ class FieldError(InputError):
     ``in_file`` words it for a TOML file, where the field has its own name (``[render] resolution``)."""
 
     def __init__(self, section: str, name: str, value, expected: str):
-        metadata = {f.name: f.metadata for f in dataclasses.fields(SECTIONS[section])}[name]
-        keyword = flag_keyword(metadata["flag"]) if "flag" in metadata else name
+        spec = option_of(section, name)
+        keyword = name if spec is None else flag_keyword(spec.flag)
         super().__init__(Words(setting(keyword, value), ": expected ", expected), expected=expected)
         self.section, self.field = section, name
 
@@ -97,13 +133,11 @@ class GridConfig:
                                "mask holds (0.5 for surface details, 1 for geometric structures)", limits=(0, 1))
 
     def __post_init__(self):
-        _require(isinstance(self.resolution, int) and self.resolution >= MIN_RESOLUTION, "grid", "resolution",
-                 self.resolution, f"an integer of at least {MIN_RESOLUTION}")
+        _check_option(self, "grid", "resolution", "an integer of at least {low}")
         _require(isinstance(self.init, str), "grid", "init", self.init, "zero, spike or a file path")
-        _require(self.init_axes in INIT_PRESETS, "grid", "init_axes", self.init_axes, "blender or text2vdm")
+        _check_option(self, "grid", "init_axes", " or ".join(INIT_PRESETS))
         _require(isinstance(self.mask, str), "grid", "mask", self.mask, "a PNG path or '' for none")
-        _require(_number(self.mask_ratio) and 0.0 <= self.mask_ratio <= 1.0, "grid", "mask_ratio", self.mask_ratio,
-                 "a fraction in [0, 1]")
+        _check_option(self, "grid", "mask_ratio", "a fraction in [{low}, {high}]")
 
 
 @dataclass(frozen=True)
@@ -119,28 +153,26 @@ class RenderConfig:
     # Below 0 looks under overhangs past the plane's edge: for fit only, generate's guidance
     # expects views from above.
     elevation_min: float = option(10.0, "--elevation-min", "Lowest camera (degrees)", "lowest camera elevation, "
-                                  "degrees (negative: from below the plane, fit only)", limits=(-89, 89))
+                                  "degrees (negative: from below the plane, fit only)", limits=(-90, 90),
+                                  open=(True, True))
     elevation_max: float = option(60.0, "--elevation-max", "Highest camera (degrees)", "highest camera elevation, "
-                                  "degrees", limits=(-89, 89))
+                                  "degrees", limits=(-90, 90), open=(True, True))
     device: str = option("cpu", "--device", "Device", "cpu (Mitsuba llvm) or cuda (Mitsuba cuda)", DEVICES)
     normal_space: str = option("release", "--normal-space", "Normal maps", "normal maps: release (the authors' "
                                "first-view clip space), camera (each view's) or world", NORMAL_SPACES)
 
     def __post_init__(self):
-        _require(isinstance(self.resolution, int) and self.resolution >= MIN_RESOLUTION, "render", "resolution",
-                 self.resolution, f"an integer of at least {MIN_RESOLUTION}")
-        _require(isinstance(self.views, int) and self.views >= 1, "render", "views", self.views, "at least 1")
+        _check_option(self, "render", "resolution", "an integer of at least {low}")
+        _check_option(self, "render", "views", "at least {low}")
         _require(_number(self.fov) and 0 < self.fov < 180, "render", "fov", self.fov, "degrees in (0, 180)")
         _require(_number(self.radius) and self.radius > 1.5, "render", "radius", self.radius,
                  "more than 1.5 brush radii (outside the brush)")
         for name in ("elevation_min", "elevation_max"):
-            value = getattr(self, name)
-            _require(_number(value) and -90 < value < 90, "render", name, value, "degrees in (-90, 90)")
+            _check_option(self, "render", name, "degrees in ({low}, {high})")
         _require(self.elevation_min <= self.elevation_max, "render", "elevation_max", self.elevation_max,
                  f"at least elevation_min ({self.elevation_min})")
         check_device_precision(self.device)
-        _require(self.normal_space in NORMAL_SPACES, "render", "normal_space", self.normal_space,
-                 " or ".join(NORMAL_SPACES))
+        _check_option(self, "render", "normal_space", " or ".join(NORMAL_SPACES))
 
     @property
     def elevation(self) -> tuple[float, float]:
@@ -152,7 +184,7 @@ class OptimConfig:
     """Sobolev-preconditioned uniform Adam (authors' release: lr 0.005, x0.9 / 500, clip 20, seed 201)."""
 
     iterations: int = option(10000, "--iterations", "Iterations", "optimisation steps", limits=(1, None))
-    lr: float = option(0.005, "--lr", "Learning rate", "learning rate on u", limits=(0, None))
+    lr: float = option(0.005, "--lr", "Learning rate", "learning rate on u", limits=(0, None), open=(True, False))
     lam: float = option(15.0, "--lambda", "Smoothness (Sobolev lambda)", "Sobolev lambda of (I + lambda L)",
                         limits=(0, None))
     laplacian: str = option("cotangent", "--laplacian", "Laplacian", "of the initial mesh, as in the release; or "
@@ -171,14 +203,13 @@ class OptimConfig:
                                     "by level (0 = off)", limits=(0, None))
     final_share: float = option(0.5, "--final-share", "Share at full size", "with --coarse-res, the fraction of the "
                                 "iterations run at the final resolution (the coarser levels share the rest)",
-                                limits=(0, 1))
+                                limits=(0, 1), open=(True, False))
 
     def __post_init__(self):
-        _require(isinstance(self.iterations, int) and self.iterations >= 1, "optim", "iterations", self.iterations,
-                 "at least 1")
-        _require(_number(self.lr) and self.lr > 0, "optim", "lr", self.lr, "a positive learning rate")
-        _require(_number(self.lam) and self.lam >= 0, "optim", "lam", self.lam, "a non-negative number")
-        _require(self.laplacian in LAPLACIANS, "optim", "laplacian", self.laplacian, " or ".join(LAPLACIANS))
+        _check_option(self, "optim", "iterations", "at least {low}")
+        _check_option(self, "optim", "lr", "a positive learning rate")
+        _check_option(self, "optim", "lam", "a non-negative number")
+        _check_option(self, "optim", "laplacian", " or ".join(LAPLACIANS))
         _require(_number(self.lr_decay) and 0 < self.lr_decay <= 1, "optim", "lr_decay", self.lr_decay,
                  "a factor in (0, 1]")
         _require(isinstance(self.lr_decay_every, int) and self.lr_decay_every >= 1, "optim", "lr_decay_every",
@@ -188,11 +219,9 @@ class OptimConfig:
         _require(isinstance(self.coarse_resolution, int) and (self.coarse_resolution == 0
                  or self.coarse_resolution >= MIN_RESOLUTION), "optim", "coarse_resolution", self.coarse_resolution,
                  f"0 (off) or a grid resolution of at least {MIN_RESOLUTION}")
-        _require(_number(self.final_share) and 0 < self.final_share <= 1, "optim", "final_share", self.final_share,
-                 "a fraction in (0, 1]")
-        _require(isinstance(self.seed, int), "optim", "seed", self.seed, "an integer")
-        _require(_number(self.laplacian_reg) and self.laplacian_reg >= 0, "optim", "laplacian_reg",
-                 self.laplacian_reg, "a non-negative weight")
+        _check_option(self, "optim", "final_share", "a fraction in ({low}, {high}]")
+        _check_option(self, "optim", "seed", "an integer")
+        _check_option(self, "optim", "laplacian_reg", "a non-negative weight")
 
 
 MATCHES = ("normals", "surface", "both")
@@ -226,14 +255,13 @@ class FitConfig:
 
     def __post_init__(self):
         _require(isinstance(self.target, str), "fit", "target", self.target, "a file path")
-        _require(self.method in FIT_METHODS, "fit", "method", self.method, " or ".join(FIT_METHODS))
-        _require(self.match in MATCHES, "fit", "match", self.match, "normals, surface or both")
+        _check_option(self, "fit", "method", " or ".join(FIT_METHODS))
+        _check_option(self, "fit", "match", "normals, surface or both")
         _require(_number(self.surface_weight) and self.surface_weight >= 0, "fit", "surface_weight",
                  self.surface_weight, "a non-negative weight")
-        _require(isinstance(self.surface_samples, int) and self.surface_samples >= 0, "fit", "surface_samples",
-                 self.surface_samples, "0 (all) or a positive count")
-        _require(self.mesh_frame in MESH_FRAMES, "fit", "mesh_frame", self.mesh_frame, " or ".join(MESH_FRAMES))
-        _require(self.up_axis in UP_AXES, "fit", "up_axis", self.up_axis, " or ".join(UP_AXES))
+        _check_option(self, "fit", "surface_samples", "0 (all) or a positive count")
+        _check_option(self, "fit", "mesh_frame", " or ".join(MESH_FRAMES))
+        _check_option(self, "fit", "up_axis", " or ".join(UP_AXES))
 
 
 def view_vectors(view: str) -> tuple | None:
@@ -282,7 +310,7 @@ class PickConfig:
     at: tuple = option(None, "--at", "Centre (mesh units)", "the brush centre X Y Z, on or near the surface, "
                               "mesh units")
     radius: float = option(None, "--radius", "Radius (mesh units)", "brush radius, mesh units",
-                                  limits=(0, None))
+                           limits=(0, None), open=(True, False))
     view: str = option("auto", "--view", "View", "the Blender view the brush is picked in: auto (the numpad view "
                        f"looking most directly at the region), {', '.join(VIEWS)}, or RX,RY,RZ,UX,UY,UZ (screen "
                        "right and up in the file's coordinates)")
@@ -303,16 +331,14 @@ class PickConfig:
         _require(isinstance(at, (list, tuple)) and len(at) == 3 and all(_number(c) for c in at), "pick", "at", at,
                  "a point X Y Z on or near the surface, mesh units")
         object.__setattr__(self, "at", tuple(float(c) for c in at))  # TOML gives a list
-        _require(_number(self.radius) and self.radius > 0, "pick", "radius", self.radius,
-                 "a positive radius in mesh units")
+        _check_option(self, "pick", "radius", "a positive radius in mesh units")
         _require(_view(self.view), "pick", "view", self.view,
                  f"auto, {', '.join(VIEWS)} or RX,RY,RZ,UX,UY,UZ (two square unit vectors)")
         _require(_number(self.angle), "pick", "angle", self.angle, "degrees")
         _require(isinstance(self.base, str), "pick", "base", self.base, "a mesh path or '' for none")
         _require(isinstance(self.faces, str), "pick", "faces", self.faces, "a file path or '' for none")
-        _require(isinstance(self.resolution, int) and self.resolution >= MIN_RESOLUTION, "pick", "resolution",
-                 self.resolution, f"an integer of at least {MIN_RESOLUTION}")
-        _require(self.up_axis in UP_AXES, "pick", "up_axis", self.up_axis, " or ".join(UP_AXES))
+        _check_option(self, "pick", "resolution", "an integer of at least {low}")
+        _check_option(self, "pick", "up_axis", " or ".join(UP_AXES))
 
 
 @dataclass(frozen=True)
@@ -339,14 +365,14 @@ class GuidanceConfig:
     def __post_init__(self):
         _require(isinstance(self.prompt, str) and bool(self.prompt.strip()), "guidance", "prompt", self.prompt,
                  "a non-empty text")
-        _require(self.name in GUIDANCE_NAMES, "guidance", "name", self.name, " or ".join(GUIDANCE_NAMES))
+        _check_option(self, "guidance", "name", " or ".join(GUIDANCE_NAMES))
         _require(isinstance(self.model, str) and bool(self.model), "guidance", "model", self.model,
                  "a hub id or a diffusers folder")
         _require(_number(self.cfg_scale), "guidance", "cfg_scale", self.cfg_scale, "a number")
         _require(isinstance(self.use_template, bool), "guidance", "use_template", self.use_template,
                  "true or false")
         _require(isinstance(self.negative_prompt, str), "guidance", "negative_prompt", self.negative_prompt, "a text")
-        _require(self.precision in PRECISIONS, "guidance", "precision", self.precision, " or ".join(PRECISIONS))
+        _check_option(self, "guidance", "precision", " or ".join(PRECISIONS))
 
 
 def _number(value) -> bool:
@@ -368,8 +394,9 @@ class RunConfig:
 
     def __post_init__(self):
         if self.guidance is not None:  # the guidance's views are of a brush seen from above
-            _require(self.render.elevation_min >= 0, "render", "elevation_min", self.render.elevation_min,
-                     "at least 0 degrees for generate (below the plane is for fit)")
+            low = COMMANDS["generate"].limits["render"]["elevation_min"][0]
+            _require(self.render.elevation_min >= low, "render", "elevation_min", self.render.elevation_min,
+                     f"at least {low} degrees for generate (below the plane is for fit)")
             check_device_precision(self.render.device, self.guidance.precision)
 
     def to_dict(self) -> dict:
@@ -453,23 +480,29 @@ def recorded_threads(config, source: str | None = None) -> int | None:
 
 # --- run options: the fields of fit, generate and pick that a flag or a keyword sets ---
 
-COMMAND_SECTIONS = {"generate": ("grid", "render", "optim", "guidance"), "fit": ("grid", "render", "optim", "fit"),
-                    "pick": ("pick",)}
-# fit converges in hundreds of steps on coarser renders, and compares its renders with the
-# target's, which brush-space face normals serve best; lambda 7.5 on the cot a + cot b
-# Laplacian is the preconditioner it was tuned with (15 on half that scale: with 15, the
-# surface test's max distance grew from under 0.07 to 0.076). Coarse to fine from 32 px, a
-# tenth of the steps at the final grid, a sampled surface term and cameras from 10 degrees
-# below the plane reach deep overhangs in half the steps, and make 512 px affordable
-# (docs/fit.md). generate keeps the paper's.
-COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 400, "lr": 0.03, "lam": 7.5, "coarse_resolution": 32,
-                                      "final_share": 0.1},
-                            "render": {"resolution": 256, "normal_space": "world", "elevation_min": -10.0},
-                            "fit": {"surface_samples": 16384}},
-                    "generate": {}, "pick": {}}
-# generate's guidance sees the brush from above (RunConfig's check); fit may look from below.
-COMMAND_LIMITS = {"generate": {"render": {"elevation_min": (0, 89), "elevation_max": (0, 89)}}, "fit": {},
-                  "pick": {}}
+class Command(NamedTuple):
+    """What a command's run config holds: the RunConfig ``sections`` its runs read, the (section,
+    field) its positional input fills, and its own ``defaults`` and ``limits`` over the fields'
+    (``{section: {field: value}}``). vdm_mitsuba.jobs.stages adds each command's check and run."""
+
+    sections: tuple
+    input: tuple
+    defaults: dict
+    limits: dict
+
+
+# fit converges in hundreds of steps on coarser renders, compared with the target's in brush-space
+# face normals; lambda 7.5 is the preconditioner it was tuned with (docs/fit.md). generate keeps the paper's.
+COMMANDS = {
+    "generate": Command(("grid", "render", "optim", "guidance"), ("guidance", "prompt"), {},
+                        # the guidance sees the brush from above (RunConfig's check); fit may look from below
+                        {"render": {"elevation_min": (0, 89), "elevation_max": (0, 89)}}),
+    "fit": Command(("grid", "render", "optim", "fit"), ("fit", "target"),
+                   {"optim": {"iterations": 400, "lr": 0.03, "lam": 7.5, "coarse_resolution": 32, "final_share": 0.1},
+                    "render": {"resolution": 256, "normal_space": "world", "elevation_min": -10.0},
+                    "fit": {"surface_samples": 16384}}, {}),
+    "pick": Command(("pick",), ("pick", "mesh"), {}, {}),
+}
 
 
 class RunOption(NamedTuple):
@@ -505,34 +538,34 @@ SNAPSHOT_EVERY = {"fit": 0, "generate": 500}  # each command's iterations betwee
 
 
 class FolderOption(NamedTuple):
-    """An option of the run folder beside the run options (vdm_mitsuba.runs.folder.RunFolder checks it), for a form:
-    its label, help and (lowest, highest) value (None: no limit)."""
+    """An option of the run folder beside the run options (vdm_mitsuba.runs.folder.RunFolder checks it): its
+    CLI flag, its label and help for a form, and its (lowest, highest) value (None: no limit)."""
 
+    flag: str
     label: str
     help: str
     limits: tuple
 
 
 FOLDER_OPTIONS = {
-    "snapshot_every": FolderOption("Snapshot every (iterations)", "iterations between snapshots and checkpoints "
-                                   "(0: none)", (0, None)),
-    "half": FolderOption("Half-float EXR", "write a half-float EXR", (None, None)),
+    "snapshot_every": FolderOption("--snapshot-every", "Snapshot every (iterations)", "iterations between snapshots "
+                                   "and checkpoints (0: none)", (0, None)),
+    "half": FolderOption("--half", "Half-float EXR", "write a half-float EXR", (None, None)),
 }
 
 
 def run_options(command: str) -> list[RunOption]:
     """The options of ``fit``, ``generate`` or ``pick``, with that command's defaults."""
     options = []
-    for section in COMMAND_SECTIONS[command]:
+    for section in COMMANDS[command].sections:
         for f in dataclasses.fields(SECTIONS[section]):
-            if "flag" not in f.metadata:
+            spec = f.metadata.get("option")
+            if spec is None:
                 continue
-            flag = f.metadata["flag"]
-            keyword = flag_keyword(flag)
-            default = COMMAND_DEFAULTS[command].get(section, {}).get(f.name, f.default)
-            limits = COMMAND_LIMITS[command].get(section, {}).get(f.name, f.metadata["limits"])
-            options.append(RunOption(keyword, flag, section, f.name, f.type, default, f.metadata["label"],
-                                     f.metadata["help"], f.metadata["choices"], f.metadata["invert"], limits))
+            default = COMMANDS[command].defaults.get(section, {}).get(f.name, f.default)
+            limits = COMMANDS[command].limits.get(section, {}).get(f.name, spec.limits)
+            options.append(RunOption(flag_keyword(spec.flag), spec.flag, section, f.name, f.type, default, spec.label,
+                                     spec.help, spec.choices, spec.invert, limits))
     return options
 
 
@@ -549,7 +582,7 @@ def resolve_config(command: str, positional: str, config=None, source: str | Non
     unknown = sorted(set(given) - set(options))
     if unknown:
         raise TypeError(f"{command}() got unexpected keyword argument(s) {', '.join(map(repr, unknown))}")
-    data = {section: dict(values) for section, values in COMMAND_DEFAULTS[command].items()}
+    data = {section: dict(values) for section, values in COMMANDS[command].defaults.items()}
     from_config = set()
     if config is None:
         source = "options"
@@ -566,7 +599,7 @@ def resolve_config(command: str, positional: str, config=None, source: str | Non
         option = options[keyword]
         data.setdefault(option.section, {})[option.field] = (not value) if option.invert else value
         from_config.discard((option.section, option.field))
-    section, key = {"fit": ("fit", "target"), "generate": ("guidance", "prompt"), "pick": ("pick", "mesh")}[command]
+    section, key = COMMANDS[command].input
     if positional is not None:
         data.setdefault(section, {})[key] = str(positional)
         from_config.discard((section, key))

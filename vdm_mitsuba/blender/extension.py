@@ -72,7 +72,7 @@ def built(executable: Path) -> dict:
     fit_resolution = next(option for option in run_options("fit") if option.keyword == "resolution")
     return {"executable": str(executable), "version": __version__, "options": panel_options(),
             "fit_resolution": option_fields(fit_resolution),
-            "snapshot_every": {"keyword": "snapshot_every", "flag": "--snapshot-every", "label": snapshots.label,
+            "snapshot_every": {"keyword": "snapshot_every", "flag": snapshots.flag, "label": snapshots.label,
                                "help": snapshots.help, "type": "int", "default": SNAPSHOT_EVERY["generate"],
                                "min": snapshots.limits[0], "max": snapshots.limits[1], "choices": []},
             "run_files": {"status": STATUS_SUFFIX, "stop": STOP_SUFFIX}}

@@ -3,7 +3,7 @@ options (vdm_mitsuba.config.PickConfig), passed to ``vm.pick`` as keywords."""
 import argparse
 from pathlib import Path
 
-from ..config import run_options
+from ..config import FOLDER_OPTIONS, run_options
 from ..exchange.atomic import new_folder
 from .args import given_options, made_folder, number, option_type
 
@@ -27,7 +27,8 @@ def add_pick_command(commands) -> None:
                       help="output VDM EXR; its settings (.toml) and a preview (.png) are written beside it")
     pick.add_argument("--config", type=Path, help="TOML file of a pick's settings, e.g. an earlier BRUSH.toml "
                       "(flags given here win)")
-    pick.add_argument("--half", action="store_true", help="write a half-float EXR (Blender's baker default)")
+    half = FOLDER_OPTIONS["half"]
+    pick.add_argument(half.flag, action="store_true", help=f"{half.help} (Blender's baker default)")
     pick.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 

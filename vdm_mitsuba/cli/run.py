@@ -3,7 +3,7 @@ passed to the Python API as keywords; the progress bar and the messages are the 
 import argparse
 from pathlib import Path
 
-from ..config import SNAPSHOT_EVERY, run_options
+from ..config import FOLDER_OPTIONS, SNAPSHOT_EVERY, run_options
 from ..errors import spoken
 from ..exchange.atomic import new_folder
 from ..progress import ProgressBar
@@ -23,10 +23,10 @@ def add_run_settings(parser, command: str):
         metavar = None if option.choices else option.flag[2:].upper().replace("-", "_")
         parser.add_argument(option.flag, dest=option.keyword, type=option_type(option), choices=option.choices,
                             metavar=metavar, default=argparse.SUPPRESS, help=f"{option.help} (default {shown})")
-    parser.add_argument("--half", action="store_true", help="write a half-float EXR (Blender's baker default)")
-    parser.add_argument("--snapshot-every", type=integer, default=SNAPSHOT_EVERY[command],
-                        help=f"write OUT_snapshots/ and a checkpoint every K iterations, 0 for never "
-                             f"(default {SNAPSHOT_EVERY[command]})")
+    half, snapshots = FOLDER_OPTIONS["half"], FOLDER_OPTIONS["snapshot_every"]
+    parser.add_argument(half.flag, action="store_true", help=f"{half.help} (Blender's baker default)")
+    parser.add_argument(snapshots.flag, type=integer, default=SNAPSHOT_EVERY[command],
+                        help=f"{snapshots.help}, in OUT_snapshots/ (default {SNAPSHOT_EVERY[command]})")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

@@ -17,23 +17,24 @@ from ..brush import Brush
 from ..config import RunConfig
 from ..errors import InputError, Interrupted
 from ..runs.folder import DONE, FAILED, INTERRUPTED, RUNNING, Callback, RunFolder
+from .stages import STAGES
 
 
 def recorded_run(command: str, config: RunConfig, folder: RunFolder, guide=None,
                  callback: Callback | None = None, threads: int | None = None, target=None,
                  preview: bool = True) -> Brush:
-    """Runs ``command`` (generate or fit) of ``config`` into ``folder``, from its checkpoint when
-    ``folder.resume``; ``guide`` a loaded ``vm.Guide`` for generate (None: loaded for this run).
-    ``callback`` as for ``vm.generate``; ``threads``: torch's thread count (None: a resumed
-    checkpoint's, else torch's now; either is recorded in the brush's TOML); ``target``: fit's
+    """Runs stage ``command`` (generate or fit, vdm_mitsuba.jobs.stages.STAGES) of ``config`` into
+    ``folder``, from its checkpoint when ``folder.resume``; ``guide`` a loaded ``vm.Guide`` for
+    generate (None: loaded for this run). ``callback`` as for ``vm.generate``; ``threads``: torch's
+    thread count (None: a resumed checkpoint's, else torch's now; either is recorded in the
+    brush's TOML); ``target``: fit's
     target given in memory (a vdm_mitsuba.fitting.targets.Target), else read from the config;
     ``preview``: write OUT.png when done. A folder without an EXR keeps no status. Returns the
     brush; for a fit, the status's message says how far it lies from the target."""
-    from ..fitting.run import fit_from_config
-    from ..generating import generate_from_config
     from .checks import check_run
 
     read = check_run(command, config)  # fit's target, read once
+    stage = STAGES[command]
     total = config.optim.iterations
     recording = folder.vdm is not None
     before = folder.status() if recording else None
@@ -48,14 +49,9 @@ def recorded_run(command: str, config: RunConfig, folder: RunFolder, guide=None,
     if recording:
         folder.write_status(RUNNING, 0, total, **folder.latest_snapshot())
     try:
-        if command == "generate":
-            brush, message = generate_from_config(config, folder, guide, progress if recording else callback,
-                                                  threads), ""
-        else:
-            brush = fit_from_config(config, folder, progress if recording else callback,
-                                    read if target is None else target, threads)
-            distance = brush.info["distance"]
-            message = f"distance to the target: mean {distance['mean']:.4g}, max {distance['max']:.4g} radii"
+        brush = stage.run(config, folder, read if target is None else target, progress if recording else callback,
+                          threads, guide)
+        message = stage.finished(brush)
         if preview and recording:
             brush.preview(folder.preview)
     except Interrupted as stop:

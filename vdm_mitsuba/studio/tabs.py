@@ -13,7 +13,7 @@ from ..errors import InputError
 from ..exchange.meshes import MESH_SUFFIXES
 from ..guidance.prompts import check_guidance_prompt, weighted_fragments
 from ..initial import load_initial_vdm, region_mask
-from ..jobs.checks import check_target
+from ..jobs.stages import check_target
 from ..runs.folder import QUEUED, RUNNING
 from ..shape import CANVAS, MAX_STRENGTH, ShapeRequest
 from .canvas import shape_canvas
@@ -147,12 +147,13 @@ def settings_form(service: StudioService, command: str) -> dict:
                 fields[option.keyword] = gr.Textbox(default, **common)
         snapshots = FOLDER_OPTIONS["snapshot_every"]
         fields["snapshot_every"] = gr.Number(SNAPSHOT_EVERY[command], precision=0, minimum=snapshots.limits[0],
-                                             label=snapshots.label, info=f"{snapshots.help} · --snapshot-every",
+                                             label=snapshots.label, info=f"{snapshots.help} · {snapshots.flag}",
                                              elem_id=f"{command}-snapshot_every", min_width=220)
     with gr.Row():
         for keyword, common in switches:
             fields[keyword] = gr.Checkbox(False, **common)
-        fields["half"] = gr.Checkbox(False, label=LABELS["half"], info=f"{FOLDER_OPTIONS['half'].help} · --half",
+        half = FOLDER_OPTIONS["half"]
+        fields["half"] = gr.Checkbox(False, label=LABELS["half"], info=f"{half.help} · {half.flag}",
                                      elem_id=f"{command}-half", min_width=220)
     return fields
 
