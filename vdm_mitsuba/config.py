@@ -28,6 +28,9 @@ from .vdm import MIN_RESOLUTION
 from .wording import Words, setting
 
 LAPLACIANS = ("cotangent", "combinatorial")
+# The paper's --mask-ratio presets (section 3.1): the mask holds for half the run for surface
+# details, throughout for geometric structures.
+MASK_RATIOS = {"surface details": 0.5, "geometric structures": 1.0}
 # The normal maps' space (vdm_mitsuba.render): the release's first-view clip space, each view's
 # camera frame, or brush (world) space.
 NORMAL_SPACES = ("release", "camera", "world")

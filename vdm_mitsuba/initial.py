@@ -1,4 +1,5 @@
-"""Initial shapes and region masks (paper section 3.1).
+"""Initial shapes and region masks from presets and files (paper section 3.1): zero, spike, an EXR VDM
+or a PNG shape map, and a grey PNG mask; vdm_mitsuba.shape paints them by hand.
 
 Initial VDMs follow the paper's convention: values in [0, 1], where 1 moves a vertex by half
 the mesh's edge length (one brush radius) along that positive axis.

@@ -105,14 +105,8 @@ class NormalRenderer:
         import drjit as dr
 
         self.mi, self.dr = mi, dr
-        # On the CPU Dr.Jit runs on one thread, set once for the process. Vertex gradients are
-        # sums over pixels accumulated with atomics; across threads their order, and so the last
-        # bits, vary from run to run, and the optimisation amplifies those bits: one thread fixes
-        # the order, so a seeded or resumed run repeats exactly. The pool is not shrunk for each
-        # backward pass and grown again: Dr.Jit 1.5's pool can miss the wake-up of a worker that
-        # is parking as it is told to stop, and the run then hangs for good (it did in the test
-        # suite). The forward pass's cost: scripts/bench_iteration.py --renderer-threads.
-        # CUDA's atomic sums have no fixed order at all (docs/gpu.md).
+        # One Dr.Jit thread on the CPU, set once: atomic gradient sums in a fixed order, so a seeded
+        # or resumed run repeats bit for bit (docs/fidelity.md, "Runs that repeat").
         if device == "cpu":
             dr.set_thread_count(1)
         self.resolution, self.views, self.fov, self.normal_space = resolution, views, fov, normal_space

@@ -1,5 +1,6 @@
-"""Initial shapes and region masks painted by hand (the paper's supplementary, "Interface Design
-for Shape Control": the artist draws the VDM that initialises the base mesh).
+"""Initial shapes and region masks painted by hand (strokes, softness, lean), as the studio paints
+them; vdm_mitsuba.initial reads them from presets and files. After the paper's supplementary,
+"Interface Design for Shape Control": the artist draws the VDM that initialises the base mesh.
 
 A shape is a list of strokes as the studio's canvas sends them; each raises the height by its own
 strength and softness (what the sliders said when it was drawn), or erases. A mask is a

@@ -2,6 +2,7 @@
 and the ``generate`` and ``fit`` API endpoints (docs/studio.md)."""
 import gradio as gr
 
+from ..axes import INIT_PRESETS
 from ..clip import DEFAULT_CLIP
 from ..errors import InputError
 from ..runs.folder import DONE
@@ -119,7 +120,7 @@ class Studio:
         service = self.service
         init = gr.Textbox("zero", visible=False, label="init: zero, spike or a library brush id")
         init_file = gr.File(visible=False, label="init_file: an EXR VDM or PNG shape map (instead of init)")
-        init_axes = gr.Dropdown(["blender", "text2vdm"], value="blender", visible=False,
+        init_axes = gr.Dropdown(list(INIT_PRESETS), value=INIT_PRESETS[0], visible=False,
                                 label="init_axes: the channels of init_file")
         mask = gr.File(visible=False, label="mask: a square PNG region mask")
         out = gr.File(visible=False, label="brush EXR")

@@ -7,8 +7,9 @@ from pathlib import Path
 import gradio as gr
 import numpy as np
 
+from ..axes import INIT_PRESETS
 from ..brush import Brush
-from ..config import FOLDER_OPTIONS, SNAPSHOT_EVERY, run_options
+from ..config import FOLDER_OPTIONS, MASK_RATIOS, SNAPSHOT_EVERY, GridConfig, option_of, run_options
 from ..errors import InputError
 from ..exchange.meshes import MESH_SUFFIXES
 from ..guidance.prompts import check_guidance_prompt, weighted_fragments
@@ -164,19 +165,19 @@ def start_inputs(service: StudioService, preset_id: str, upload_id: str, axes_id
                          info="zero, the spike, or a library brush", elem_id=preset_id)
     upload = gr.File(label="or a shape map (EXR / PNG; wins over Start from)", file_types=[".exr", ".png"],
                      elem_id=upload_id)
-    axes = gr.Dropdown(["blender", "text2vdm"], value="blender", label="its channels", elem_id=axes_id)
+    axes = gr.Dropdown(list(INIT_PRESETS), value=INIT_PRESETS[0], label="its channels", elem_id=axes_id)
     return preset, upload, axes
 
 
 def mask_ratio_slider(prefix: str) -> gr.Slider:
     """The --mask-ratio slider with the paper's two presets as buttons (elem ids start with ``prefix``)."""
-    ratio = gr.Slider(0, 1, 1.0, step=0.05, label="--mask-ratio (fraction of the iterations the mask holds)",
-                      elem_id=f"{prefix}mask-ratio")
+    spec = option_of("grid", "mask_ratio")
+    ratio = gr.Slider(*spec.limits, GridConfig.mask_ratio, step=0.05,
+                      label=f"{spec.flag} (fraction of the iterations the mask holds)", elem_id=f"{prefix}mask-ratio")
     with gr.Row():
-        details = gr.Button("0.5: surface details", elem_id=f"{prefix}ratio-details", size="sm")
-        structures = gr.Button("1: geometric structures", elem_id=f"{prefix}ratio-structures", size="sm")
-    details.click(lambda: 0.5, None, ratio, queue=False)
-    structures.click(lambda: 1.0, None, ratio, queue=False)
+        for (name, value), key in zip(MASK_RATIOS.items(), ("details", "structures"), strict=True):
+            button = gr.Button(f"{value:g}: {name}", elem_id=f"{prefix}ratio-{key}", size="sm")
+            button.click(lambda value=value: value, None, ratio, queue=False)
     return ratio
 
 
