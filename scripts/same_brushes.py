@@ -29,6 +29,10 @@ JOBS = [
     ("fit of a mesh in brush space, optimised", ["fit", "SCENES/hook.ply", "--out", "out.exr", "--mesh-frame",
                                                  "brush", "--method", "optimise", "--iterations", "40", *SMALL]),
     ("fit of the ear (README)", ["fit", "SCENES/ear.ply", "--out", "out.exr", "--resolution", "128"]),
+    ("pick of a dab off a plane, the host estimated", [
+        ["stamp", "SCENES/leaning_bump.exr", "--on", "plane", "--at", "0", "0", "0", "--radius", "0.6", "--out",
+         "dab.ply"],
+        ["pick", "dab.ply", "--at", "0", "0", "0", "--radius", "0.6", "--resolution", "64", "--out", "out.exr"]]),
 ]
 
 
@@ -57,15 +61,19 @@ def known(job: list[str], package: Path) -> list[str]:
     return kept
 
 
-def run(job: list[str], package: Path, folder: Path, tiny: Path) -> list[Path]:
-    """The EXRs ``job`` writes in ``folder`` with the package found in ``package``."""
+def run(job: list, package: Path, folder: Path, tiny: Path) -> list[Path]:
+    """The EXRs ``job`` (a command line, or several run in turn) writes in ``folder`` with the
+    package found in ``package``."""
     folder.mkdir(parents=True)
-    argv = [str(tiny) if a == "TINY" else a.replace("SCENES", str(REPO / "scenes")) for a in known(job, package)]
     env = {**os.environ, "PYTHONPATH": str(package), "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
-    done = subprocess.run([sys.executable, "-m", "vdm_mitsuba.cli", *argv, "--quiet"], cwd=folder, env=env,
-                          capture_output=True, text=True)
-    if done.returncode != 0:
-        raise SystemExit(f"{' '.join(job)} failed with {package}:\n{done.stderr}")
+    for command in job if isinstance(job[0], list) else [job]:
+        argv = [str(tiny) if a == "TINY" else a.replace("SCENES", str(REPO / "scenes"))
+                for a in known(command, package)]
+        quiet = [] if command[0] == "stamp" else ["--quiet"]
+        done = subprocess.run([sys.executable, "-m", "vdm_mitsuba.cli", *argv, *quiet], cwd=folder, env=env,
+                              capture_output=True, text=True)
+        if done.returncode != 0:
+            raise SystemExit(f"{' '.join(command)} failed with {package}:\n{done.stderr}")
     return sorted(folder.glob("*.exr"))
 
 
