@@ -7,8 +7,8 @@ from vdm_mitsuba import cli
 from vdm_mitsuba.blender.extension import built
 from vdm_mitsuba.config import FOLDER_OPTIONS, option_of, resolve_config, run_options
 from vdm_mitsuba.errors import InputError
+from vdm_mitsuba.studio.forms import settings_form
 from vdm_mitsuba.studio.service import StudioService
-from vdm_mitsuba.studio.tabs import settings_form
 
 
 def doors(tmp_path, command: str, keyword: str) -> dict:

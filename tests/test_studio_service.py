@@ -19,8 +19,8 @@ from vdm_mitsuba.initial import spike_vdm
 from vdm_mitsuba.jobs.checks import check_run
 from vdm_mitsuba.runs.folder import DONE, RunFolder
 from vdm_mitsuba.shape import ShapeRequest, lean
+from vdm_mitsuba.studio.forms import field_limits
 from vdm_mitsuba.studio.service import MaskRequest, RunView, StudioService, run_name
-from vdm_mitsuba.studio.tabs import field_limits
 from vdm_mitsuba.studio.timer import Board, tick
 
 SMALL = {"resolution": 16, "render_res": 32, "views": 1}
@@ -53,7 +53,7 @@ def test_guidance_inputs_are_refused_before_a_run_folder_exists(service, tiny_mo
 
 def test_the_page_words_errors_with_its_fields_labels_and_paths_as_they_are(service, tiny_model, tmp_path):
     """The studio's door: one error of each kind in the page's words (``page_words``), beside the API's."""
-    from vdm_mitsuba.studio.tabs import page_words
+    from vdm_mitsuba.studio.words import page_words
 
     def refused(prompt, shape=None, **options) -> InputError:
         with pytest.raises(InputError) as raised:

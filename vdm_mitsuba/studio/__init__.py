@@ -8,7 +8,8 @@ writes it, and every tab of every browser sees the same runs.
     service.py  the runs and what can be done with them (no Gradio): StudioService
     runs.py     the run folders and the worker that runs them in order: RunQueue
     timer.py    what the page's timer changes, a pure function of the runs and the page
-    tabs.py     the page's parts; canvas.py the shape canvas
+    tabs.py     the page's parts: forms.py their settings, words.py their messages, views.py
+                their pictures, canvas.py the shape canvas
     page.py     the page, its timer and API endpoints: Studio
 """
 

@@ -9,8 +9,9 @@ from ..runs.folder import DONE
 from ..shape import ShapeRequest, parse_strokes
 from . import tabs
 from .service import MaskRequest, StudioService
-from .tabs import errors_to_page, upload_path
 from .timer import Board, tick
+from .views import snapshots_html
+from .words import errors_to_page, upload_path
 
 MAX_UPLOAD = "64mb"
 
@@ -104,7 +105,7 @@ class Studio:
                     for index, dropdown in enumerate(presets):  # Start from (twice) has zero and spike first
                         out[dropdown] = gr.Dropdown(choices=list(value) if index < 2 else list(value)[2:])
                 elif name == "snapshots":
-                    out[panel[name]] = tabs.snapshots_html(value)
+                    out[panel[name]] = snapshots_html(value)
                 else:
                     out[panel[name]] = value
             return out

@@ -1,36 +1,21 @@
 """The page's parts (Gradio): the Generate, Fit and Library tabs and the runs panel under them,
 each built over a StudioService and returning its components by name."""
-import functools
 import uuid
 from pathlib import Path
 
 import gradio as gr
-import numpy as np
 
-from ..axes import INIT_PRESETS
 from ..brush import Brush
-from ..config import FOLDER_OPTIONS, MASK_RATIOS, SNAPSHOT_EVERY, GridConfig, option_of, run_options
 from ..errors import InputError
 from ..exchange.meshes import MESH_SUFFIXES
-from ..guidance.prompts import check_guidance_prompt, weighted_fragments
-from ..initial import load_initial_vdm, region_mask
 from ..jobs.stages import check_target
 from ..runs.folder import QUEUED, RUNNING
-from ..shape import CANVAS, MAX_STRENGTH, ShapeRequest
+from ..shape import CANVAS, ShapeRequest
 from .canvas import shape_canvas
-from .service import LABELS, StudioService, evaluation_table, page_names
-from .views import BACKGROUND, write_view
-
-PREVIEW_RESOLUTION = 128  # VDM pixels per side of the 3D view that follows the strokes
-SHAPE_FIELDS = ("init", "init_axes", "mask", "mask_ratio")  # grid options the shape and mask panels set
-
-
-def field_limits(command: str) -> dict:
-    """(label, lowest, highest) of each field of ``command``'s form, by API keyword: the run
-    options' own (vdm_mitsuba.config) and the output options'; None for no limit."""
-    return {**{option.keyword: (option.label, *option.limits) for option in run_options(command)},
-            **{keyword: (option.label, *option.limits) for keyword, option in FOLDER_OPTIONS.items()}}
-
+from .forms import PREVIEW_RESOLUTION, check_mask, check_shape_map, mask_ratio_slider, settings_form, start_inputs
+from .service import LABELS, StudioService, evaluation_table
+from .views import BACKGROUND, height_picture, write_view
+from .words import check_upload, errors_to_page, page_words, prompt_weights, upload_path, uploads_in
 
 SETTINGS = "Settings (the command line's defaults; each flag in small type)"
 AXES_NOTE = "Axes at the corner: red +X (a lean of 0 degrees), green +Y, blue +Z (the normal)."
@@ -41,144 +26,6 @@ CSS = """
 button.secondary, a.secondary { border: 1px solid var(--button-secondary-border-color) !important;
   box-shadow: var(--button-shadow); }
 """
-
-
-def prompt_weights(prompt: str, guidance: str) -> str:
-    """Markdown of the prompt's words with the weights the run will give them, or what is wrong."""
-    if not (prompt or "").strip():
-        return "*Type a prompt: `horn++` weighs horn by 1.21, `(dragon horn)1.3` by 1.3.*"
-    try:
-        check_guidance_prompt(prompt, guidance, "prompt")
-    except InputError as err:
-        return f"**Syntax:** {err.worded(page_names)}"
-    fragments = weighted_fragments(prompt) if guidance == "se-sds" else [(prompt, 1.0)]
-    return "Weights: " + " · ".join(f"**{text}** ×{weight:.3g}" if weight != 1 else f"{text} ×1"
-                                    for text, weight in fragments)
-
-
-def upload_path(value) -> str | None:
-    """An upload's path (gr.File gives a path, or None when empty)."""
-    return str(value) if value else None
-
-
-def page_words(err: InputError, labels: bool = True, uploads=()) -> str:
-    """``err`` as the page says it: with ``labels`` each setting it names by its field's label
-    rather than its API keyword (``Iterations = 0: ...``, ``use Device = 'cpu'``: ``page_names``),
-    and each of ``uploads`` (the paths of the files the request carried) by its own name, not the
-    server's copy of it (Gradio keeps uploads as UPLOADS/<hash>/NAME)."""
-    message = err.worded(page_names) if labels else str(err)
-    for path in uploads:
-        message = message.replace(str(path), Path(path).name)
-    return message
-
-
-def uploads_in(values) -> list[str]:
-    """The values that are paths of files uploaded to this page (under Gradio's upload folder)."""
-    folder = Path(gr.utils.get_upload_folder())
-    return [str(value) for value in values if isinstance(value, (str, Path)) and folder in Path(value).parents]
-
-
-def errors_to_page(function, labels: bool = True):
-    """``function`` showing a bad input as an error in the page (in its words, ``page_words``)
-    instead of a traceback; an API endpoint's (``labels`` False) names its keywords."""
-    @functools.wraps(function)  # Gradio names the API's parameters from the signature
-    def wrapped(*args, **kwargs):
-        try:
-            return function(*args, **kwargs)
-        except InputError as err:
-            raise gr.Error(page_words(err, labels, uploads_in([*args, *kwargs.values()]))) from None
-    return wrapped
-
-
-def height_picture(height: np.ndarray) -> str:
-    """A PNG data URL of ``height`` (brush radii) grey as the shape canvas draws its strokes."""
-    import base64
-    import io
-
-    from PIL import Image
-
-    grey = (255 * np.sqrt(np.clip(height / MAX_STRENGTH, 0, 1))).round().astype(np.uint8)
-    png = io.BytesIO()
-    Image.fromarray(grey).save(png, format="PNG")
-    return "data:image/png;base64," + base64.b64encode(png.getvalue()).decode()
-
-
-def check_mask(path: str) -> None:
-    region_mask(path, PREVIEW_RESOLUTION)
-
-
-def check_shape_map(path: str) -> None:
-    load_initial_vdm(path, PREVIEW_RESOLUTION)
-
-
-def check_upload(check):
-    """An upload's ``change`` handler: ``check(path)`` at once, a problem shown as a warning in the
-    page's words (the run is refused with the same message if it is still there at Generate)."""
-    def on_upload(value):
-        if value:
-            try:
-                check(str(value))
-            except InputError as err:
-                gr.Warning(page_words(err, uploads=uploads_in([value])))
-    return on_upload
-
-
-def settings_form(service: StudioService, command: str) -> dict:
-    """One input per run option of ``command`` (vdm_mitsuba.config.run_options), labelled for
-    people with the option's label, help and flag (in small type), within its limits, and the
-    output options; keyed by API keyword. The switches get a row of their own (among
-    the fields, a checkbox's label wraps one word a line)."""
-    fields, switches = {}, []
-    with gr.Row():
-        for option in run_options(command):
-            if option.section == "grid" and option.field in SHAPE_FIELDS:
-                continue
-            default = service.defaults.get(option.keyword, option.default)
-            low, high = option.limits
-            common = {"label": option.label, "info": f"{option.help} · {option.flag}",
-                      "elem_id": f"{command}-{option.keyword}", "min_width": 220}
-            if option.invert:
-                switches.append((option.keyword, common))
-            elif option.choices:
-                fields[option.keyword] = gr.Dropdown(list(option.choices), value=default, **common)
-            elif option.type in (int, float):
-                fields[option.keyword] = gr.Number(default, precision=0 if option.type is int else None,
-                                                   minimum=low, maximum=high, **common)
-            else:
-                fields[option.keyword] = gr.Textbox(default, **common)
-        snapshots = FOLDER_OPTIONS["snapshot_every"]
-        fields["snapshot_every"] = gr.Number(SNAPSHOT_EVERY[command], precision=0, minimum=snapshots.limits[0],
-                                             label=snapshots.label, info=f"{snapshots.help} · {snapshots.flag}",
-                                             elem_id=f"{command}-snapshot_every", min_width=220)
-    with gr.Row():
-        for keyword, common in switches:
-            fields[keyword] = gr.Checkbox(False, **common)
-        half = FOLDER_OPTIONS["half"]
-        fields["half"] = gr.Checkbox(False, label=LABELS["half"], info=f"{half.help} · {half.flag}",
-                                     elem_id=f"{command}-half", min_width=220)
-    return fields
-
-
-def start_inputs(service: StudioService, preset_id: str, upload_id: str, axes_id: str) -> tuple:
-    """The initial shape's controls (--init, --init-axes): a preset or library brush, or an upload."""
-    preset = gr.Dropdown(service.preset_choices(), value="zero", label="Start from",
-                         info="zero, the spike, or a library brush", elem_id=preset_id)
-    upload = gr.File(label="or a shape map (EXR / PNG; wins over Start from)", file_types=[".exr", ".png"],
-                     elem_id=upload_id)
-    axes = gr.Dropdown(list(INIT_PRESETS), value=INIT_PRESETS[0], label="its channels", elem_id=axes_id)
-    return preset, upload, axes
-
-
-def mask_ratio_slider(prefix: str) -> gr.Slider:
-    """The --mask-ratio slider with the paper's two presets as buttons (elem ids start with ``prefix``)."""
-    spec = option_of("grid", "mask_ratio")
-    ratio = gr.Slider(*spec.limits, GridConfig.mask_ratio, step=0.05,
-                      label=f"{spec.flag} (fraction of the iterations the mask holds)", elem_id=f"{prefix}mask-ratio")
-    with gr.Row():
-        for (name, value), key in zip(MASK_RATIOS.items(), ("details", "structures"), strict=True):
-            button = gr.Button(f"{value:g}: {name}", elem_id=f"{prefix}ratio-{key}", size="sm")
-            button.click(lambda value=value: value, None, ratio, queue=False)
-    return ratio
 
 
 def generate_tab(service: StudioService) -> dict:
@@ -328,22 +175,6 @@ def runs_panel(service: StudioService) -> dict:
     resume.click(errors_to_page(resume_run), pick, None, api_visibility="private")
     return {"table": table, "pick": pick, "progress": progress, "snapshots": snapshots, "so_far": so_far,
             "result": result, "toml": toml, "stop": stop, "resume": resume}
-
-
-def snapshots_html(snapshots) -> str:
-    """The snapshots (PNG path, caption; latest first) as the page shows them: the latest whole at
-    the column's width, the earlier ones a click away."""
-    def figure(path, caption):
-        iteration = int(caption.split("_")[-1])
-        return (f"<figure><img src='/gradio_api/file={path}' alt='snapshot at iteration {iteration}'>"
-                f"<figcaption>iteration {iteration}</figcaption></figure>")
-
-    if not snapshots:
-        return "<p>No snapshot yet.</p>"
-    latest, earlier = snapshots[0], snapshots[1:]
-    more = (f"<details><summary>{len(earlier)} earlier</summary>{''.join(figure(*s) for s in earlier)}</details>"
-            if earlier else "")
-    return figure(*latest) + more
 
 
 def library_tab(service: StudioService, tabs, preset) -> dict:

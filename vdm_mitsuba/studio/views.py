@@ -1,10 +1,12 @@
-"""The page's 3D views of a brush: a GLB of its mesh shaded as clay (the light baked into vertex
-colours, so it reads the same in any viewer and against the page) with an axis marker at the
-corner, red +X (the way a lean of 0 degrees points), green +Y, blue +Z (the normal)."""
+"""The page's pictures: the heights a stroke paints, the snapshots as HTML, and the 3D views of a
+brush: a GLB of its mesh shaded as clay (the light baked into vertex colours, so it reads the
+same in any viewer and against the page) with an axis marker at the corner, red +X (the way a
+lean of 0 degrees points), green +Y, blue +Z (the normal)."""
 import numpy as np
 
 from ..exchange.meshes import write_glb
 from ..meshes import vertex_normals
+from ..shape import MAX_STRENGTH
 
 CLAY = np.array([0.80, 0.74, 0.68])  # base colour: a warm grey, as sculpting clay
 LIGHT = np.array([-0.45, 0.35, 0.82]) / np.linalg.norm([-0.45, 0.35, 0.82])  # from up, left, behind
@@ -50,3 +52,32 @@ def combine(parts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def write_view(path, vertices: np.ndarray, faces: np.ndarray):
     """The GLB of the brush mesh (vertices, faces) in clay with the axis marker."""
     return write_glb(path, *combine([(vertices, faces, clay_colors(vertices, faces)), axis_marker()]))
+
+
+def height_picture(height: np.ndarray) -> str:
+    """A PNG data URL of ``height`` (brush radii) grey as the shape canvas draws its strokes."""
+    import base64
+    import io
+
+    from PIL import Image
+
+    grey = (255 * np.sqrt(np.clip(height / MAX_STRENGTH, 0, 1))).round().astype(np.uint8)
+    png = io.BytesIO()
+    Image.fromarray(grey).save(png, format="PNG")
+    return "data:image/png;base64," + base64.b64encode(png.getvalue()).decode()
+
+
+def snapshots_html(snapshots) -> str:
+    """The snapshots (PNG path, caption; latest first) as the page shows them: the latest whole at
+    the column's width, the earlier ones a click away."""
+    def figure(path, caption):
+        iteration = int(caption.split("_")[-1])
+        return (f"<figure><img src='/gradio_api/file={path}' alt='snapshot at iteration {iteration}'>"
+                f"<figcaption>iteration {iteration}</figcaption></figure>")
+
+    if not snapshots:
+        return "<p>No snapshot yet.</p>"
+    latest, earlier = snapshots[0], snapshots[1:]
+    more = (f"<details><summary>{len(earlier)} earlier</summary>{''.join(figure(*s) for s in earlier)}</details>"
+            if earlier else "")
+    return figure(*latest) + more
