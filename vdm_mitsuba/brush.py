@@ -16,7 +16,8 @@ from .errors import InputError
 from .evaluation import SIZE, VIEWS
 from .exchange.atomic import atomic_path, check_output_path
 from .exchange.images import read_exr, write_exr
-from .preview import check_counts
+from .naming import config_path
+from .preview import SHEET, check_counts
 from .vdm import check_vdm
 
 # What a run reports that its TOML keeps in [result]: the skipped (non-finite) steps, and torch's
@@ -70,8 +71,8 @@ class Brush:
         path = Path(path)
         axis_presets.check_preset(axes)
         vdm = axis_presets.to_blender(read_exr(path), axes)
-        config_path = path.with_suffix(".toml")
-        config = RunConfig.load(config_path) if config_path.is_file() else None
+        settings = config_path(path)
+        config = RunConfig.load(settings) if settings.is_file() else None
         return cls(vdm, config, path)
 
     def save(self, path, half: bool = False) -> Path:
@@ -97,8 +98,8 @@ class Brush:
 
         return vdm_to_vertices(self.vdm), grid_faces(self.resolution)
 
-    def preview(self, path=None, views: int = 12, columns: int = 4, size: int = 256, turntable=None,
-                frames: int = 36) -> np.ndarray:
+    def preview(self, path=None, views: int = SHEET.views, columns: int = SHEET.columns, size: int = SHEET.size,
+                turntable=None, frames: int = SHEET.frames) -> np.ndarray:
         """(H, W, 3) float contact sheet of ``views`` shaded renders around the brush; written as
         PNG ``path`` when given, and a GIF ``turntable`` of ``frames`` views all the way round."""
         from .exchange.images import write_png

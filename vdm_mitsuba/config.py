@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import tomli_w
 
-from .axes import INIT_PRESETS, MESH_FRAMES, UP_AXES
+from .axes import FILE_UP, INIT_PRESETS, MESH_FRAMES, UP_AXES
 from .backend import DEVICES
 from .diffusion import DEFAULT_MODEL, GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT, PRECISIONS
 from .errors import InputError
@@ -326,7 +326,7 @@ class PickConfig:
     resolution: int = option(512, "--resolution", "Brush size (px)", "VDM pixels per side",
                              limits=(MIN_RESOLUTION, None))
     up_axis: str = option("auto", "--up-axis", "Up axis", "the file's up axis, so that the views mean what they mean "
-                          "in Blender (auto: Y for OBJ, Z for PLY)", UP_AXES)
+                          f"in Blender (auto: {FILE_UP['.obj']} for OBJ, {FILE_UP['.ply']} for PLY)", UP_AXES)
 
     def __post_init__(self):
         _require(isinstance(self.mesh, str), "pick", "mesh", self.mesh, "a file path")

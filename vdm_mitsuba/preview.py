@@ -10,6 +10,7 @@ which renders through Mesa's llvmpipe (Debian's libegl1, libegl-mesa0 and libgl1
 installed by scripts/setup.sh).
 """
 import os
+from typing import NamedTuple
 
 import numpy as np
 
@@ -45,8 +46,21 @@ def orbit_cameras(n_views: int, distance: float = 2.8, elevation: float = 30.0, 
     return np.asarray(center, float) + distance * local @ frame
 
 
-def shaded_views(vertices: np.ndarray, faces: np.ndarray, n_views: int = 12, size: int = 256, center=(0, 0, 0),
-                 frame=None, distance: float = 2.8, elevation: float = 30.0, fov: float = 45.0,
+class Sheet(NamedTuple):
+    """A preview's contact sheet: views around the brush (12, as the paper scores), columns, pixels
+    per view, and a turntable's frames."""
+
+    views: int = 12
+    columns: int = 4
+    size: int = 256
+    frames: int = 36
+
+
+SHEET = Sheet()
+
+
+def shaded_views(vertices: np.ndarray, faces: np.ndarray, n_views: int = SHEET.views, size: int = SHEET.size,
+                 center=(0, 0, 0), frame=None, distance: float = 2.8, elevation: float = 30.0, fov: float = 45.0,
                  albedo: float = 0.8, background: float = 1.0) -> np.ndarray:
     """(N, size, size, 3) float32 renders in [0, 1] of the mesh ((V, 3) vertices, (F, 3) faces).
 

@@ -7,6 +7,7 @@ from pathlib import Path
 from .. import axes
 from ..brush import Brush
 from ..exchange.atomic import check_output_path, new_folder
+from ..preview import SHEET
 from ..stamp import VIEWS
 from .args import integer, made_folder, number
 
@@ -45,12 +46,14 @@ def add_brush_commands(commands):
     preview.add_argument("brush", type=Path, help="brush EXR")
     preview.add_argument("--out", required=True, type=Path, help="output PNG")
     _in_axes(preview)
-    preview.add_argument("--views", type=integer, default=12,
-                         help="views around the brush (default 12, as the paper scores)")
-    preview.add_argument("--columns", type=integer, default=4, help="contact sheet columns (default 4)")
-    preview.add_argument("--size", type=integer, default=256, help="pixels per view (default 256)")
+    preview.add_argument("--views", type=integer, default=SHEET.views,
+                         help=f"views around the brush (default {SHEET.views}, as the paper scores)")
+    preview.add_argument("--columns", type=integer, default=SHEET.columns,
+                         help=f"contact sheet columns (default {SHEET.columns})")
+    preview.add_argument("--size", type=integer, default=SHEET.size, help=f"pixels per view (default {SHEET.size})")
     preview.add_argument("--turntable", type=Path, help="also write a turntable GIF")
-    preview.add_argument("--frames", type=integer, default=36, help="turntable frames (default 36)")
+    preview.add_argument("--frames", type=integer, default=SHEET.frames,
+                         help=f"turntable frames (default {SHEET.frames})")
 
     stamp = commands.add_parser("stamp", help="apply the brush to a mesh as one Blender VDM dab per --at",
                                 description="Blender 5.0's VDM draw brush (area plane, constant falloff), dab by dab.")

@@ -34,6 +34,7 @@ from typing import Callable
 from ..config import SNAPSHOT_EVERY, RunConfig, resolve_config
 from ..errors import InputError
 from ..exchange.atomic import check_output_path
+from ..naming import config_path
 from ..runs.folder import RunFolder
 from ..wording import Words, bare, setting
 from .prompt_file import Entry, absolute
@@ -304,7 +305,7 @@ def resuming(run: RunFolder) -> str:
 def settings_note(exr: Path, config: RunConfig) -> str:
     """'' when the finished brush was made with ``config``, else a note naming what differs."""
     try:
-        saved = RunConfig.load(exr.with_suffix(".toml"))
+        saved = RunConfig.load(config_path(exr))
     except InputError:
         return " (its TOML is not a readable run config)"
     diffs = [name for name, _, _ in config.differences(saved)]

@@ -30,6 +30,7 @@ from ..exchange.atomic import atomic_path, check_output_path
 from ..exchange.images import write_exr, write_png
 from ..grid import grid_faces, vdm_to_vertices
 from ..initial import initial_vdm, load_mask
+from ..naming import config_path
 from ..vdm import resample
 from ..wording import Words, bare
 
@@ -99,7 +100,7 @@ class RunFolder:
 
     @property
     def config(self) -> Path | None:
-        return None if self.vdm is None else self.vdm.with_suffix(".toml")
+        return None if self.vdm is None else config_path(self.vdm)
 
     @property
     def checkpoint(self) -> Path | None:
