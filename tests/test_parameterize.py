@@ -96,3 +96,29 @@ def test_disk_problem_names_what_is_not_a_sculpted_plane():
     box = pv.Cube().triangulate()
     welded, closed, _ = weld(box.points, box.faces.reshape(-1, 4)[:, 1:])
     assert disk_problem(welded, closed) == "the mesh is closed (no boundary loop)"
+
+
+def test_untangle_unfolds_a_tangled_map_and_leaves_the_rest_where_it_was():
+    """A grid's map with inner vertices thrown across their neighbours (folds, as a pull or a held
+    vertex can make): untangled, no triangle folds, the held ring stays exactly, and the vertices
+    far from the folds keep their places; a map with nothing folded is given back as it is."""
+    from vdm_mitsuba.fitting.bake import signed_areas
+    from vdm_mitsuba.fitting.mapping import untangle
+
+    count = 21
+    axis = np.linspace(-1, 1, count)
+    y, x = np.meshgrid(axis[::-1], axis, indexing="ij")
+    plane = np.stack([x, y], axis=-1).reshape(-1, 2)
+    faces = grid_faces(count)
+    edges = triangle_edges(faces)
+    held = (np.abs(plane) > 0.99).any(axis=1)
+    assert (untangle(plane, faces, edges, held) == plane).all()
+    tangled = plane.copy()
+    thrown = [5 * count + 5, 5 * count + 6, 15 * count + 14]
+    tangled[thrown] += [[0.25, -0.2], [-0.3, 0.1], [0.0, 0.35]]
+    assert (signed_areas(tangled[faces]) <= 0).sum() > 3
+    fixed = untangle(tangled, faces, edges, held)
+    assert (signed_areas(fixed[faces]) > 0).all()
+    assert (fixed[held] == plane[held]).all()
+    far = np.min(np.linalg.norm(plane[:, None] - plane[thrown][None], axis=-1), axis=1) > 0.9
+    assert far.sum() > 50 and (fixed[far] == tangled[far]).all()

@@ -319,6 +319,32 @@ def test_a_host_that_folds_over_the_brush_plane_is_refused(tmp_path, capsys, wit
     assert refused(tmp_path, capsys, tmp_path / "thin.ply", "--at", 0, 0.2, 0.6, "--radius", 1, *base) == FOLD
 
 
+@pytest.mark.parametrize("with_base", [True, False])
+def test_a_radius_whose_ring_crosses_the_detail_is_said_with_the_radius_to_use(tmp_path, capsys, with_base):
+    """The bump dabbed at radius 1 (its footprint 0.7 radii) on the sphere of radius 4, picked at
+    0.4: the ring lies on the bump. The line names the smallest radius whose ring stays at rest,
+    and that radius picks the bump."""
+    import re
+
+    rest, faces = host("sphere 4")
+    at = on_host("sphere 4", 0.0)
+    sculpt, _ = stamp(rest, faces, BUMP, [Dab(tuple(at), 1.0)])
+    write_mesh(tmp_path / "bump.ply", sculpt, faces)
+    write_mesh(tmp_path / "rest.ply", rest, faces)
+    base = ["--base", tmp_path / "rest.ply"] if with_base else []
+    line = refused(tmp_path, capsys, tmp_path / "bump.ply", "--at", *at, "--radius", 0.4, *base)
+    how = ("the sculpt moved the base's vertices on it up to 1.7" if with_base
+           else "the surface just outside it stands 0.")
+    pattern = (r"--radius 0\.4: the ring at that radius crosses the detail around at 0 0 4 \(" + re.escape(how)
+               + r"[^)]*\); expected --radius (0\.[67]\d*) or more, the smallest whose ring stays at rest")
+    found = re.fullmatch(pattern, line)
+    assert found, line
+    enough = float(found.group(1))
+    picked = vm.pick(str(tmp_path / "bump.ply"), at=at, radius=enough, resolution=RESOLUTION,
+                     base=str(tmp_path / "rest.ply") if with_base else None)
+    assert picked.info["distance"]["max"] < 0.02
+
+
 def test_a_base_that_does_not_match_is_refused(tmp_path, capsys):
     rest, faces = flat_plane(2.0)
     write_mesh(tmp_path / "plane.ply", rest, faces)

@@ -30,9 +30,8 @@ from ..meshes import connected_pieces
 from ..metrics import face_normals
 from ..stamp import NORMAL_RADIUS_FACTOR, area_normal, vertex_normals
 from ..wording import Words, bare
-from .bake import UVError, signed_areas
 from .heights import GRID_COUNT, HeightFill, choose_quadric
-from .mapping import uniform_laplacian
+from .mapping import uniform_laplacian, untangle
 
 BAND = 1.7  # radii: the band of surface the fill continues reaches this far from the centre
 SAMPLES = 400  # band vertices the fill passes through at most: all of the ring, the rest by index stride
@@ -196,7 +195,7 @@ def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, r
     The vertices that lie on the host (``resting``) stay where they are; the others are mapped
     onto it (RegionMap). Starts from the band's mean normal and fills again until the normal
     settles; the band's points the fill goes through, and whether over a quadric, are the first
-    frame's. Raises UVError when the map folds a triangle (the ring's projection bends back).
+    frame's. A triangle the map folds is unfolded (vdm_mitsuba.fitting.mapping.untangle).
     """
     normal = band_normals.sum(axis=0)
     normal /= np.linalg.norm(normal)
@@ -237,7 +236,11 @@ def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, r
         if np.linalg.norm(settled - normal) < SETTLED:
             break
         normal = settled
-    flipped = int((signed_areas(plane[faces]) <= 0).sum())
-    if flipped:
-        raise UVError(f"the map onto the host folds {flipped} of {len(faces)} triangles")
+    # Gauss-Newton, the pulls and the vertices held inside are outside Tutte's theorem: where they
+    # fold a triangle (a re-tessellated sculpt can), the fold's patch is re-placed by Tutte's map
+    untangled = untangle(plane, faces, edges, ring)
+    moved = np.flatnonzero((untangled != plane).any(axis=1))
+    if moved.size:
+        plane, height = untangled, height.copy()
+        height[moved] = fill.at(plane[moved])
     return Host(frame, plane, height)

@@ -109,3 +109,55 @@ def worst_stretch(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray) -> f
     gram = np.einsum("fki,fkj->fij", jacobian, jacobian)  # its largest eigenvalue is the stretch squared
     a, b, c = gram[:, 0, 0], gram[:, 0, 1], gram[:, 1, 1]
     return float(np.sqrt((a + c) / 2 + np.sqrt(((a - c) / 2) ** 2 + b * b)).max())
+
+
+UNTANGLE_RINGS = 8  # rings of neighbours a fold's patch grows by, at most, before the whole region is re-placed
+
+
+def untangle(plane: np.ndarray, faces: np.ndarray, edges: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """(N, 2) ``plane`` with no triangle folded: each fold's patch (its vertices, grown ring by
+    ring over ``edges`` (E, 2), never the ``held`` (N,) bool) re-placed by Tutte's map, each free
+    vertex at the mean of its neighbours, the patch's edge where it is. A patch whose edge is convex
+    is bijective (Tutte 1963); where growing does not settle it, the whole region is re-placed with
+    its boundary loop on a circle by arc length (convex, so bijective on any tessellation). The
+    vertices outside the patches stay exactly where they are.
+
+    plane : (N, 2) places on the brush plane.  faces : (F, 3) over them, counter-clockwise."""
+    import igl
+
+    plane = np.array(plane, np.float64)
+    folded = signed_areas(plane[faces]) <= 0
+    if not folded.any():
+        return plane
+    laplacian = uniform_laplacian(edges, len(plane))
+    adjacency = (laplacian != 0).astype(np.int8)
+    free = np.zeros(len(plane), bool)
+    free[faces[folded]] = True
+    free &= ~held
+    for _ in range(UNTANGLE_RINGS):
+        free = (adjacency @ free.astype(np.int8) > 0) & ~held  # one ring further
+        trial = _tutte(plane, laplacian, free)
+        if (signed_areas(trial[faces]) > 0).all():
+            return trial
+    loop = np.asarray(igl.boundary_loop(np.asarray(faces, np.int64)), np.int64)
+    sides = np.linalg.norm(plane[loop] - plane[np.roll(loop, -1)], axis=1)
+    turn = 2 * np.pi * np.concatenate([[0.0], np.cumsum(sides)[:-1]]) / sides.sum()
+    start = np.arctan2(*plane[loop[0], ::-1])
+    size = float(np.linalg.norm(plane[loop], axis=1).mean())
+    x, y = plane[loop].T
+    way = 1.0 if (x * np.roll(y, -1) - np.roll(x, -1) * y).sum() > 0 else -1.0  # the loop's own turn
+    circle = plane.copy()
+    circle[loop] = size * np.stack([np.cos(start + way * turn), np.sin(start + way * turn)], axis=1)
+    inner = np.ones(len(plane), bool)
+    inner[loop] = False
+    return _tutte(circle, laplacian, inner)
+
+
+def _tutte(plane: np.ndarray, laplacian, free: np.ndarray) -> np.ndarray:
+    """``plane`` with each ``free`` vertex at the mean of its neighbours, the others held: L_ff x_f = -L_fh x_h."""
+    from scipy.sparse.linalg import spsolve
+
+    placed = plane.copy()
+    rows = laplacian[free]
+    placed[free] = spsolve(rows[:, free].tocsc(), -(rows[:, ~free] @ plane[~free])).reshape(-1, 2)
+    return placed

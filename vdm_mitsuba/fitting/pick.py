@@ -44,6 +44,7 @@ from .bake import UVError, bake_points, points_to_vdm, signed_areas
 from .frame import border_vertices, rotation
 from .host import BAND, Host, estimate_host
 from .mapping import topology_problem, worst_stretch
+from .ring import CROSSED, MOVED, SETTLED, band_misfit, resting_scale
 
 # Blender's OBJ exporter writes Y up (as ZBrush's and 3D-Coat's do), its PLY exporter Z up (SPEC section 6).
 AUTO_UP = {".obj": "Y"}
@@ -259,8 +260,9 @@ def band_of(positions: np.ndarray, faces: np.ndarray, region: Region) -> np.ndar
 
 
 def estimated_host(positions: np.ndarray, mesh_faces: np.ndarray, edges: np.ndarray, region: Region,
-                   frame_of, fold: str) -> Host:
-    """The host at rest estimated from the band around the region (vdm_mitsuba.fitting.host)."""
+                   frame_of, fold: str, check_ring) -> Host:
+    """The host at rest estimated from the band around the region (vdm_mitsuba.fitting.host);
+    ``check_ring()`` once the band is seen not to fold (a fold is said as such, not as a crossing)."""
     index = np.full(len(positions), -1)
     index[region.vertices] = np.arange(len(region.vertices))
     faces = index[mesh_faces[region.faces]]
@@ -271,16 +273,64 @@ def estimated_host(positions: np.ndarray, mesh_faces: np.ndarray, edges: np.ndar
     facing = normals.sum(axis=0)
     if (normals[band_ring] @ facing <= 0).any():  # the ring at rest turns away from the band's own normal
         raise InputError(fold)
-    try:
-        host = estimate_host(positions[region.vertices], faces, edges, region.ring, positions[band], band_ring,
-                             normals, frame_of)
-    except UVError:
-        raise InputError(fold) from None
+    check_ring()
+    host = estimate_host(positions[region.vertices], faces, edges, region.ring, positions[band], band_ring,
+                         normals, frame_of)
     # the faces at rest beside the ring must face the brush plane, or the host folds over it there
     beside = mesh_faces[band[mesh_faces].all(axis=1) & np.isin(mesh_faces, region.vertices[region.ring]).any(axis=1)]
     if beside.size and (signed_areas((positions @ host.frame[:2].T)[beside]) <= 0).any():
         raise InputError(fold)
     return host
+
+
+def check_ring(positions: np.ndarray, rest: np.ndarray | None, faces: np.ndarray, border: np.ndarray,
+               region: Region, config: PickConfig) -> None:
+    """InputError when the region's ring is not at rest (vdm_mitsuba.fitting.ring): a radius whose
+    ring crosses the detail, said with the smallest radius whose ring stays at rest. A selection's
+    border is the artist's to choose, and is not checked."""
+    if config.faces:
+        return
+    if rest is not None:
+        moved = np.sqrt(((positions - rest) ** 2).sum(axis=1)) > MOVED
+        if not moved[region.vertices[region.ring]].any():
+            return
+        # the pieces of moved surface the region holds end where the dab's radius did
+        pieces = connected_pieces(len(moved), triangle_edges(faces), moved)
+        touched = np.unique(pieces[region.vertices[moved[region.vertices]]])
+        reach = float(np.sqrt((rest[np.isin(pieces, touched) & moved] ** 2).sum(axis=1)).max())
+        scale, how = reach * (1 + SETTLED), f"the sculpt moved the base's vertices on it up to {reach:.3g} radii out"
+    else:
+        normals = vertex_normals(positions, faces)
+        band = band_of(positions, faces, region)
+        misfit = band_misfit(positions[band], normals[band])
+        if misfit <= CROSSED:
+            return
+
+        def at_rest(scale: float) -> bool | None:
+            scaled = positions / scale
+            grown = radius_region(faces, np.sqrt((scaled ** 2).sum(axis=1)), border, False)
+            if border[grown.vertices].any():
+                return None
+            band = band_of(scaled, faces, grown)
+            return band_misfit(scaled[band], normals[band]) <= CROSSED
+
+        scale = resting_scale(at_rest)
+        how = f"the surface just outside it stands {misfit:.2g} radii off the host the band beyond continues"
+    if scale is None:
+        said = Words("no larger radius within the mesh has a ring at rest; pass ", hint("base", text="REST"),
+                     " (the mesh before the detail)")
+    else:
+        larger = _round_up(scale * config.radius)
+        said = Words("expected ", hint("radius", float(larger), larger), " or more, the smallest whose ring stays at "
+                     "rest")
+    raise InputError(Words(radius_given(config), f": the ring at that radius crosses the detail around at "
+                           f"{_words(config.at)} ({how}); ", said))
+
+
+def _round_up(value: float) -> str:
+    """``value`` rounded up to 3 significant digits, as the CLI takes it."""
+    digits = 2 - int(np.floor(np.log10(abs(value))))
+    return f"{np.ceil(value * 10 ** digits) / 10 ** digits:.{max(digits, 0)}f}"
 
 
 # --- 4, 5. the bake and the report ---
@@ -319,8 +369,10 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
         return brush_frame(normal, *screen_axes(config.view, up_axis, normal)[1:], angle)
 
     if rest is None:
-        host = estimated_host(positions, faces, edges, region, frame_of, fold)
+        host = estimated_host(positions, faces, edges, region, frame_of, fold,
+                              lambda: check_ring(positions, None, faces, border, region, config))
     else:
+        check_ring(positions, rest, faces, border, region, config)
         host = known_host(rest, faces, region, frame_of)
     view = screen_axes(config.view, up_axis, host.frame[2])[0]
     # 4. the bake: the sculpt in the frame, less the host's height; the ring exactly at rest
