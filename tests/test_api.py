@@ -28,7 +28,7 @@ def test_public_names_are_importable_and_listed():
 
 
 def test_every_cli_flag_is_a_keyword_with_the_clis_default():
-    for command, function in (("generate", vm.generate), ("fit", vm.fit), ("pick", vm.pick)):
+    for command, function in (("generate", vm.generate), ("fit", vm.fit), ("pick", vm.pick), ("harvest", vm.harvest)):
         signature = inspect.signature(function)
         for option in run_options(command):
             assert option.keyword in signature.parameters, option

@@ -17,6 +17,7 @@ __version__ = "0.1.0"
 # Imported on first use, so ``vdm-mitsuba --help`` and light scripts need not load torch or Mitsuba.
 _PUBLIC = {
     "Brush": "brush", "Guide": "api", "load_guide": "api", "generate": "api", "fit": "api", "pick": "api",
+    "harvest": "api",
     "evaluate": "evaluation", "RunConfig": "config", "run_options": "config", "InputError": "errors",
     "Interrupted": "errors", "check_run": "runs.checks", "check_target": "runs.checks",
     "initial_shape": "initial", "region_mask": "initial",

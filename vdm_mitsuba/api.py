@@ -207,6 +207,45 @@ def pick(mesh=None, *, config=None, out=None, half: bool = False, **options) -> 
     return brush
 
 
+def harvest(mesh=None, *, config=None, out=None, say=None, **options) -> list:
+    """Every detail of a sculpt picked as a brush (vdm_mitsuba.fitting.harvest): a list of
+    ``Harvested`` (``detail``: name, at, radius, height; ``brush``: as ``pick``'s, its config the
+    pick that remakes it).
+
+    mesh   : the sculpt, a .ply / .obj path or a (vertices, faces) pair.  base: the mesh at rest
+             (same vertices), a path or a pair.  min_radius, max_radius, resolution, up_axis: as
+             the command's flags.  config: a TOML path or dict with a [harvest] table.
+    out    : a new (or empty) folder to write NAME.exr / .toml / .png per brush, the contact
+             sheet, the index and the Blender library into; None writes nothing.  say: called
+             with one line per brush as it is written, or the one line that no detail was
+             found (default: nothing).
+    A sculpt with no detail gives []; bad input raises InputError, nothing written.
+    """
+    from .fitting.harvest import check_folder, harvest_brushes, read_sculpt, threshold_words, write_folder
+
+    given = {}
+    if mesh is not None and not isinstance(mesh, (str, Path)):
+        given["mesh"], mesh = mesh, ""
+    base = options.pop("base", None)
+    if isinstance(base, (str, Path)):
+        options["base"] = str(base)
+    elif base is not None:
+        given["base"] = base
+    tables, source = _read_once(config)
+    run_config = resolve_config("harvest", None if mesh is None else str(mesh), tables, source, **options)
+    if out is not None:
+        out = check_folder(out)
+    inputs = read_sculpt(run_config.harvest, given)
+    stem = Path(run_config.harvest.mesh).stem or "sculpt"
+    say = say or (lambda line: None)
+    harvested, threshold = harvest_brushes(inputs, run_config.harvest, stem)
+    if not harvested:
+        say(threshold_words(run_config.harvest, threshold))
+    elif out is not None:
+        write_folder(harvested, inputs, run_config.harvest, out, stem, say)
+    return harvested
+
+
 def _numbers(value, count: int):
     """``value`` as a tuple of ``count`` floats, or as it is when it is not one (its check names it)."""
     try:
@@ -230,6 +269,7 @@ def _with_options(function, command: str):
 _with_options(generate, "generate")
 _with_options(fit, "fit")
 _with_options(pick, "pick")
+_with_options(harvest, "harvest")
 
 __all__ = ["Brush", "Guide", "cached_clip", "cached_guide", "fit", "fit_from_config", "generate",
-           "generate_from_config", "load_guide", "pick", "pick_from_config"]
+           "generate_from_config", "harvest", "load_guide", "pick", "pick_from_config"]

@@ -316,6 +316,42 @@ class PickConfig:
 
 
 @dataclass(frozen=True)
+class HarvestConfig:
+    """``harvest``: every detail of a sculpt picked as a brush (vdm_mitsuba.fitting.harvest).
+
+    mesh: the sculpt (PLY or OBJ).  base: the mesh at rest (same vertices), or '' to estimate the
+    host.  min_radius, max_radius: mesh units, the details' brush radii kept (0: no least; 0: a
+    quarter of the mesh's bounding diagonal, the scale the host is estimated at without the
+    base).  resolution: VDM pixels per side of each brush.  up_axis: as pick's.
+    """
+
+    mesh: str = ""
+    base: str = option("", "--base", "Mesh at rest", "the mesh before the details (same vertices); without it the "
+                       "host at rest is estimated at the --max-radius scale")
+    min_radius: float = option(0.0, "--min-radius", "Least radius (mesh units)", "details whose brush radius is "
+                               "smaller are left out (default 0: none)", limits=(0, None))
+    max_radius: float = option(0.0, "--max-radius", "Largest radius (mesh units)", "details whose brush radius is "
+                               "larger are left out, and the host is estimated at this scale (default 0: a quarter "
+                               "of the mesh's bounding diagonal)", limits=(0, None))
+    resolution: int = option(512, "--resolution", "Brush size (px)", "VDM pixels per side of each brush",
+                             limits=(MIN_RESOLUTION, None))
+    up_axis: str = option("auto", "--up-axis", "Up axis", "the file's up axis, so that the views mean what they mean "
+                          "in Blender (auto: Y for OBJ, Z for PLY)", UP_AXES)
+
+    def __post_init__(self):
+        _require(isinstance(self.mesh, str), "harvest", "mesh", self.mesh, "a file path")
+        _require(isinstance(self.base, str), "harvest", "base", self.base, "a mesh path or '' for none")
+        for name in ("min_radius", "max_radius"):
+            value = getattr(self, name)
+            _require(_number(value) and value >= 0, "harvest", name, value, "a radius of 0 or more, mesh units")
+        if self.max_radius and self.min_radius > self.max_radius:
+            raise FieldError("harvest", "min_radius", self.min_radius, f"at most --max-radius {self.max_radius:g}")
+        _require(isinstance(self.resolution, int) and self.resolution >= MIN_RESOLUTION, "harvest", "resolution",
+                 self.resolution, f"an integer of at least {MIN_RESOLUTION}")
+        _require(self.up_axis in UP_AXES, "harvest", "up_axis", self.up_axis, " or ".join(UP_AXES))
+
+
+@dataclass(frozen=True)
 class GuidanceConfig:
     """Text guidance (paper section 3.3; template and negative prompt from the release).
 
@@ -354,7 +390,7 @@ def _number(value) -> bool:
 
 
 SECTIONS = {"grid": GridConfig, "render": RenderConfig, "optim": OptimConfig, "fit": FitConfig,
-            "guidance": GuidanceConfig, "pick": PickConfig}
+            "guidance": GuidanceConfig, "pick": PickConfig, "harvest": HarvestConfig}
 
 
 @dataclass(frozen=True)
@@ -365,6 +401,7 @@ class RunConfig:
     fit: FitConfig | None = None
     guidance: GuidanceConfig | None = None
     pick: PickConfig | None = None
+    harvest: HarvestConfig | None = None
 
     def __post_init__(self):
         if self.guidance is not None:  # the guidance's views are of a brush seen from above
@@ -373,8 +410,9 @@ class RunConfig:
             check_device_precision(self.render.device, self.guidance.precision)
 
     def to_dict(self) -> dict:
-        """The sections set, as dicts; a pick's its own alone (it renders and optimises nothing)."""
-        sections = ("pick",) if self.pick is not None else tuple(SECTIONS)
+        """The sections set, as dicts; a pick's or a harvest's its own alone (it renders and optimises nothing)."""
+        alone = [name for name in ("pick", "harvest") if getattr(self, name) is not None]
+        sections = alone or tuple(SECTIONS)
         return {k: v for k, v in dataclasses.asdict(self).items() if v is not None and k in sections}
 
     def differences(self, other: "RunConfig") -> list[tuple[str, object, object]]:
@@ -447,7 +485,7 @@ def recorded_threads(config, source: str | None = None) -> int | None:
 # --- run options: the fields of fit, generate and pick that a flag or a keyword sets ---
 
 COMMAND_SECTIONS = {"generate": ("grid", "render", "optim", "guidance"), "fit": ("grid", "render", "optim", "fit"),
-                    "pick": ("pick",)}
+                    "pick": ("pick",), "harvest": ("harvest",)}
 # fit converges in hundreds of steps on coarser renders, and compares its renders with the
 # target's, which brush-space face normals serve best; lambda 7.5 on the cot a + cot b
 # Laplacian is the preconditioner it was tuned with (15 on half that scale: with 15, the
@@ -459,10 +497,10 @@ COMMAND_DEFAULTS = {"fit": {"optim": {"iterations": 400, "lr": 0.03, "lam": 7.5,
                                       "final_share": 0.1},
                             "render": {"resolution": 256, "normal_space": "world", "elevation_min": -10.0},
                             "fit": {"surface_samples": 16384}},
-                    "generate": {}, "pick": {}}
+                    "generate": {}, "pick": {}, "harvest": {}}
 # generate's guidance sees the brush from above (RunConfig's check); fit may look from below.
 COMMAND_LIMITS = {"generate": {"render": {"elevation_min": (0, 89), "elevation_max": (0, 89)}}, "fit": {},
-                  "pick": {}}
+                  "pick": {}, "harvest": {}}
 
 
 class RunOption(NamedTuple):
@@ -559,7 +597,8 @@ def resolve_config(command: str, positional: str, config=None, source: str | Non
         option = options[keyword]
         data.setdefault(option.section, {})[option.field] = (not value) if option.invert else value
         from_config.discard((option.section, option.field))
-    section, key = {"fit": ("fit", "target"), "generate": ("guidance", "prompt"), "pick": ("pick", "mesh")}[command]
+    section, key = {"fit": ("fit", "target"), "generate": ("guidance", "prompt"), "pick": ("pick", "mesh"),
+                    "harvest": ("harvest", "mesh")}[command]
     if positional is not None:
         data.setdefault(section, {})[key] = str(positional)
         from_config.discard((section, key))

@@ -10,7 +10,9 @@ numpy only). SPEC names:
   "segments", "length", "rings"}`` (an open tube along Y, ``rings`` cuts along its length);
 - ``sculpts``: each ``{"name", "host", "location", "radius", "decimate"}``: one dab at
   ``location`` (on the host, mesh units) of ``radius``, strength 1, constant falloff, area plane,
-  on the host at rest; ``decimate`` (a ratio, or null) also writes the sculpt re-tessellated.
+  on the host at rest; ``decimate`` (a ratio, or null) also writes the sculpt re-tessellated. Or
+  ``"dabs"``: a list of ``{"location", "radius", "script"}``, dabbed in turn, each with the brush
+  its own make_brush.py makes (``script`` left out: the brush already active).
 
 It writes HOST_rest.ply / .obj (the host at rest, for ``--base``) and NAME.ply / .obj (the
 sculpt), with Blender's exporters and their defaults (PLY Z up, OBJ Y up with UVs and normals),
@@ -124,8 +126,11 @@ def dab_once(obj, rest: np.ndarray, sculpt: dict) -> np.ndarray:
     bpy.ops.object.mode_set(mode="SCULPT")
     window, area, region = blender_dab.viewport()
     # the stroke's location is in the object's own coordinates
-    blender_dab.dab(window, area, region, sculpt["location"], sculpt["radius"], 1.0)
-    bpy.ops.object.mode_set(mode="OBJECT")  # writes the stroke into the mesh
+    for one in sculpt.get("dabs", [sculpt]):
+        if "script" in one:  # this dab's own brush, made and made active as an artist's Run Script does
+            exec(compile(Path(one["script"]).read_text(), one["script"], "exec"), {"__name__": "__main__"})
+        blender_dab.dab(window, area, region, one["location"], one["radius"], 1.0)
+    bpy.ops.object.mode_set(mode="OBJECT")  # writes the strokes into the mesh
     obj.matrix_world = Matrix.Identity(4)
     return positions(obj)
 

@@ -14,6 +14,7 @@ from .brush import BRUSH_COMMANDS, add_brush_commands
 from .doctor import DOCTOR_COMMANDS, add_doctor_command
 from .evaluate import EVAL_COMMANDS, add_eval_command
 from .extension import EXTENSION_COMMANDS, add_extension_commands
+from .harvest import HARVEST_COMMANDS, add_harvest_command
 from .pick import PICK_COMMANDS, add_pick_command
 from .run import RUN_COMMANDS, add_run_commands
 from .studio import STUDIO_COMMANDS, add_studio_command
@@ -22,6 +23,7 @@ from .studio import STUDIO_COMMANDS, add_studio_command
 REGISTRY = (
     (add_run_commands, RUN_COMMANDS),
     (add_pick_command, PICK_COMMANDS),
+    (add_harvest_command, HARVEST_COMMANDS),
     (add_batch_command, BATCH_COMMANDS),
     (add_brush_commands, BRUSH_COMMANDS),
     (add_eval_command, EVAL_COMMANDS),

@@ -99,17 +99,30 @@ def read_inputs(config: PickConfig, given: dict | None = None) -> PickInputs:
     input, for one that cannot be read, a base that does not match and faces that name none or
     do not exist; and for a centre farther than the radius from the surface."""
     given = given or {}
-    if "mesh" not in given and not config.mesh:
-        raise InputError("pick: expected a mesh (a .ply or .obj path, or a (vertices, faces) pair)")
-    mesh = _read_mesh(given.get("mesh"), config.mesh, "mesh")
-    base = _read_mesh(given.get("base"), config.base, "base") if "base" in given or config.base else None
-    if base is not None:
-        _check_base(base, mesh, config.base or "base")
+    mesh, base = read_sculpt_and_base(config, given, "pick")
     faces = None
     if "faces" in given or config.faces:
         faces = _read_faces(given.get("faces"), config.faces, mesh)
     check_centre(config, mesh if base is None else base)
-    return PickInputs(mesh, base, faces, AUTO_UP.get(Path(config.mesh).suffix.lower(), "Z"))
+    return PickInputs(mesh, base, faces, auto_up(config.mesh))
+
+
+def auto_up(path: str) -> str:
+    """The up axis 'auto' stands for in the file ``path``: Y for an OBJ, Z otherwise."""
+    return AUTO_UP.get(Path(path).suffix.lower(), "Z")
+
+
+def read_sculpt_and_base(config, given: dict, command: str) -> tuple[MeshFile, MeshFile | None]:
+    """The sculpt and the base (or None) ``config`` names (its ``mesh`` and ``base`` paths), or
+    ``given`` in memory instead; InputError, one line naming the input, for one that cannot be
+    read and a base that does not match."""
+    if "mesh" not in given and not config.mesh:
+        raise InputError(f"{command}: expected a mesh (a .ply or .obj path, or a (vertices, faces) pair)")
+    mesh = _read_mesh(given.get("mesh"), config.mesh, "mesh")
+    base = _read_mesh(given.get("base"), config.base, "base") if "base" in given or config.base else None
+    if base is not None:
+        _check_base(base, mesh, config.base or "base")
+    return mesh, base
 
 
 def _read_mesh(array, path: str, keyword: str) -> MeshFile:

@@ -27,6 +27,14 @@ def every(indices: np.ndarray, count: int) -> np.ndarray:
     return indices[::max(1, -(-len(indices) // count))]
 
 
+def tangent_frame(normal: np.ndarray) -> np.ndarray:
+    """(3, 3) rows: two unit axes square to the unit ``normal`` (3,), and it (the band's own frame,
+    whose turn about the normal does not matter to a fill)."""
+    side = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
+    side /= np.linalg.norm(side)
+    return np.stack([side, np.cross(normal, side), normal])
+
+
 def band_misfit(band: np.ndarray, normals: np.ndarray) -> float:
     """Radii by which the band's inner part (within HELD_OUT of the centre) lies off the fill
     solved from its outer part, the closer of the fills over a quadric and without (0 where either
@@ -34,9 +42,7 @@ def band_misfit(band: np.ndarray, normals: np.ndarray) -> float:
     only the band facing its mean normal within 60 degrees counts (as the host's fill)."""
     normal = normals.sum(axis=0)
     normal /= np.linalg.norm(normal)
-    side = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
-    side /= np.linalg.norm(side)
-    local = band @ np.stack([side, np.cross(normal, side), normal]).T
+    local = band @ tangent_frame(normal).T
     facing = normals @ normal >= FACING
     near = np.sqrt((band ** 2).sum(axis=1)) < HELD_OUT
     inner, outer = every(np.flatnonzero(facing & near), 4 * POINTS), every(np.flatnonzero(facing & ~near), POINTS)

@@ -1,0 +1,160 @@
+"""``harvest`` and ``pick`` on sculpts real Blender 5.0.1 made (blender_hosts.py, one Blender process
+for the module): three different VDMs dabbed at different radii on an icosphere cap (at the top
+and 40 degrees down two of its sides) and two on an open tube, in top view; the cap's sculpt
+re-tessellated by a Decimate modifier. Every detail must be found and none more, and each brush,
+stamped where it was found on the host at rest, must give the sculpt back. Skipped without
+Blender, failed instead under VDM_REQUIRE_BLENDER=1.
+"""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from shapes import gaussian_lobe, l_shape, leaning_bump
+from test_blender import blender_python
+
+import vdm_mitsuba as vm
+from vdm_mitsuba.blender.library import write_brush_script
+from vdm_mitsuba.files import write_exr
+from vdm_mitsuba.fitting.pick import screen_axes
+from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
+from vdm_mitsuba.meshes import symmetric_surface_distance
+from vdm_mitsuba.stamp import Dab, stamp
+from vdm_mitsuba.vdm import pixel_positions, sample
+
+RESOLUTION = 128
+HOSTS = {"sphere": {"kind": "sphere", "radius": 3, "subdivisions": 7, "lowest": 0.5},
+         "cylinder": {"kind": "cylinder", "radius": 2, "segments": 192, "length": 8, "rings": 120}}
+DOWN = np.radians(40)
+VDMS = {"bump": leaning_bump(256, lean=0.6, twist=0.2, height=0.5),
+        "lobe": gaussian_lobe(256, width=0.3, lean=0.3, twist=0.2, height=0.6),
+        "ell": l_shape(256)}
+# the dabs (VDM, location on the host, radius): none within the others' bands (1.7 radii)
+DABS = {
+    "sphere": [("bump", (0.0, 0.0, 3.0), 0.8),
+               ("lobe", (3 * np.sin(DOWN), 0.0, 3 * np.cos(DOWN)), 0.5),
+               ("ell", (-3 * np.sin(DOWN) * 0.6, 3 * np.sin(DOWN) * 0.8, 3 * np.cos(DOWN)), 0.6)],
+    "cylinder": [("bump", (0.0, 1.2, 2.0), 0.7),
+                 ("lobe", (2 * np.sin(0.5), -1.4, 2 * np.cos(0.5)), 0.5)],
+}
+WITH_BASE = 0.002, 0.02  # the issue's bounds on the round trip (mean, max; radii of the brush)
+ESTIMATED = 0.003, 0.03
+
+
+@pytest.fixture(scope="module")
+def sculpts(tmp_path_factory):
+    python = blender_python()
+    tmp = tmp_path_factory.mktemp("harvest")
+    for name, vdm in VDMS.items():
+        write_exr(tmp / f"{name}.exr", vdm)
+        write_brush_script(tmp / f"{name}.exr", tmp / f"{name}.py")
+    spec = {"out": str(tmp), "script": str(tmp / "bump.py"), "hosts": HOSTS,
+            "sculpts": [{"name": f"{host}_details", "host": host, "decimate": 0.5 if host == "sphere" else None,
+                         "dabs": [{"location": list(map(float, at)), "radius": radius, "script": str(tmp / f"{v}.py")}
+                                  for v, at, radius in dabs]} for host, dabs in DABS.items()]}
+    (tmp / "spec.json").write_text(json.dumps(spec))
+    done = subprocess.run([python, str(Path(__file__).with_name("blender_hosts.py")), str(tmp / "spec.json")],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return tmp
+
+
+def host_arrays(tmp: Path, host: str) -> tuple:
+    """(V, 3) rest, (F, 3) triangles, (V, 3) sculpted, in Blender's order and axes."""
+    return (np.load(tmp / f"{host}_rest.npy").astype(np.float64), np.load(tmp / f"{host}_faces.npy"),
+            np.load(tmp / f"{host}_details_sculpted.npy").astype(np.float64))
+
+
+def stamped_back(tmp: Path, host: str, harvested) -> dict:
+    """The brush stamped where it was found (its centre, radius and view) on the host at rest,
+    against Blender's sculpt: symmetric surface distance over the vertices within its radius (at
+    rest) that either moved, in radii of the brush (another detail's lie outside it)."""
+    rest, faces, sculpted = host_arrays(tmp, host)
+    brush, detail = harvested.brush, harvested.detail
+    axes = screen_axes(brush.config.pick.view, brush.config.pick.up_axis, brush.info["axes"][2])[1:]
+    back, _ = stamp(rest, faces, brush.vdm, [Dab(detail.at, detail.radius)], axes)
+    near = np.linalg.norm(rest - detail.at, axis=1) < detail.radius
+    moved = [near & (np.abs(mesh - rest).max(axis=1) > 0) for mesh in (back, sculpted)]
+    found = symmetric_surface_distance((back, faces), (sculpted, faces), *moved)
+    return {"mean": found["mean"] / detail.radius, "max": found["max"] / detail.radius}
+
+
+def matched(harvested, host: str) -> list:
+    """Each dab's VDM name for the brush found nearest its centre; every dab found once."""
+    dabs = DABS[host]
+    nearest = [int(np.argmin([np.linalg.norm(np.subtract(h.detail.at, at)) for _, at, _ in dabs])) for h in harvested]
+    assert sorted(nearest) == list(range(len(dabs))), nearest  # every detail found, none extra
+    for h, k in zip(harvested, nearest, strict=True):
+        assert np.linalg.norm(np.subtract(h.detail.at, dabs[k][1])) < 0.25 * dabs[k][2], (h.detail, dabs[k])
+    return [dabs[k][0] for k in nearest]
+
+
+@pytest.mark.parametrize("host", DABS)
+@pytest.mark.parametrize("base", [True, False])
+def test_every_detail_is_found_and_each_brush_stamps_back_the_sculpt(sculpts, host, base):
+    harvested = vm.harvest(sculpts / f"{host}_details.ply", base=sculpts / f"{host}_rest.ply" if base else None,
+                           resolution=RESOLUTION)
+    matched(harvested, host)
+    bounds = WITH_BASE if base else ESTIMATED
+    for h in harvested:
+        trip = stamped_back(sculpts, host, h)
+        print(f"{host} {'with the base' if base else 'estimated'}: {h.detail.name} at radius {h.detail.radius:.3f}, "
+              f"{h.detail.height:.2f} high; stamped back {trip['mean']:.4f} / {trip['max']:.4f} radii")
+        assert trip["mean"] < bounds[0] and trip["max"] < bounds[1], (h.detail, trip)
+    assert [h.detail.radius for h in harvested] == sorted((h.detail.radius for h in harvested), reverse=True)
+
+
+def test_a_re_tessellated_sculpt_gives_every_detail(sculpts):
+    """Decimated to half: the vertices no longer the rest's, so no round trip on them; the brushes
+    found must stamp back the sculpt Blender made before the decimation."""
+    harvested = vm.harvest(sculpts / "sphere_details_decimated.ply", resolution=RESOLUTION)
+    matched(harvested, "sphere")
+    for h in harvested:
+        trip = stamped_back(sculpts, "sphere", h)
+        print(f"decimated: {h.detail.name}, stamped back {trip['mean']:.4f} / {trip['max']:.4f} radii")
+        assert trip["mean"] < ESTIMATED[0] and trip["max"] < ESTIMATED[1], (h.detail, trip)
+
+
+def truth(vdm_name: str) -> np.ndarray:
+    return sample(VDMS[vdm_name], pixel_positions(RESOLUTION))
+
+
+def vdm_distance(vdm: np.ndarray, reference: np.ndarray) -> dict:
+    faces = grid_faces(len(reference))
+    region = np.linalg.norm(reference, axis=-1).ravel() > 1e-3
+    return symmetric_surface_distance((vdm_to_vertices(vdm), faces), (vdm_to_vertices(reference), faces),
+                                      region, region)
+
+
+@pytest.mark.parametrize("stem", ["sphere_details", "sphere_details_decimated"])
+def test_a_detail_dabbed_at_radius_0_8_is_picked_at_0_8(sculpts, stem):
+    """The issue's cases: pick at the dab's own centre and radius (0.8), with the host estimated,
+    on the sculpt and on it decimated: the dabbed VDM within mean 0.003, max 0.02 radii."""
+    vdm_name, at, radius = DABS["sphere"][0]
+    picked = vm.pick(sculpts / f"{stem}.ply", at=at, radius=radius, resolution=RESOLUTION)
+    found = vdm_distance(picked.vdm, truth(vdm_name))
+    print(f"{stem} picked at {radius}: {found['mean']:.4f} / {found['max']:.4f} radii from the dabbed VDM")
+    assert found["mean"] < 0.003 and found["max"] < 0.02
+
+
+def test_the_command_writes_the_library_and_each_toml_remakes_its_brush(sculpts, tmp_path):
+    out = tmp_path / "brushes"
+    done = subprocess.run([sys.executable, "-m", "vdm_mitsuba.cli", "harvest", str(sculpts / "cylinder_details.ply"),
+                           "--base", str(sculpts / "cylinder_rest.ply"), "--resolution", "64", "--out", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    lines = done.stdout.splitlines()
+    assert len(lines) == 2 and all(line.startswith(f"wrote {out / 'cylinder_details_0'}") for line in lines), lines
+    names = {"cylinder_details_01", "cylinder_details_02"}
+    assert {p.name for p in out.iterdir()} == {f"{n}{s}" for n in names for s in (".exr", ".toml", ".png",
+                                                                                  ".status.json")} | {
+        "contact_sheet.png", "index.json", "index.md", "cylinder_details.blend", "blender_assets.cats.txt"}
+    index = json.loads((out / "index.json").read_text())
+    assert [row["name"] for row in index["brushes"]] == sorted(names)
+    assert "cylinder_details" in (out / "blender_assets.cats.txt").read_text()
+    again = tmp_path / "again.exr"
+    subprocess.run([sys.executable, "-m", "vdm_mitsuba.cli", "pick", "--config", str(out / "cylinder_details_02.toml"),
+                    "--out", str(again), "--quiet"], check=True, capture_output=True, timeout=300)
+    assert again.read_bytes() == (out / "cylinder_details_02.exr").read_bytes()

@@ -1,0 +1,369 @@
+"""``harvest``: every detail of a sculpt picked as a brush, and the brushes written as a library.
+
+A detail is a connected piece of the surface standing off the host at rest. Each becomes one
+``pick`` (vdm_mitsuba.fitting.pick), whose settings (``[pick]``: at, radius, view, angle) are
+the brush's TOML, so that ``pick --config NAME.toml`` remakes it byte for byte. In phases:
+
+1. read: the sculpt and the base (pick's reader and checks), welded once for every detail;
+2. the heights: with the base, each vertex's displacement |S - B|; without it, the vertices'
+   distance from a host at rest estimated at the --max-radius scale (``estimated_rest``);
+3. the details: the connected pieces of vertices standing off by more than LIFTED (their
+   footprints: pieces that touch are one), each kept when its height is at least DETAIL of its
+   radius and its radius within --min-radius .. --max-radius;
+4. each footprint's brush: the centre on the host at rest under the middle of the footprint's
+   enclosing circle, seen along the host's area normal; the radius that circle's times MARGIN (a
+   dab moves only the vertices within its radius, so the ring just past the footprint is at
+   rest; pick says when it is not, and the radius it names is taken); the view pick's auto one
+   (the numpad view looking most directly along the host normal), angle 0, so brush +Y is that
+   view's screen up turned onto the surface (stamp.brush_frame);
+5. written per brush NAME.exr, NAME.toml, NAME.png (names: the sculpt's file stem and a number,
+   largest first), and for the folder the library (STEM.blend, catalog STEM), a contact sheet and
+   an index (index.json, index.md).
+"""
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from ..config import HarvestConfig, PickConfig, RunConfig
+from ..errors import InputError
+from ..meshes import connected_pieces, weld
+from ..stamp import area_normal, vertex_normals
+from ..wording import Words, named
+from .pick import PickInputs, auto_up, read_sculpt_and_base
+from .ring import tangent_frame
+
+LIFTED = 1e-5  # of the mesh's bounding diagonal: a vertex moved this far off the host is displaced
+DETAIL = 0.01  # radii: a footprint whose highest vertex stands less off the host is not a detail
+MARGIN = 1.05  # the brush radius over the footprint's enclosing circle's
+DIAGONAL_SHARE = 0.25  # --max-radius 0: this share of the mesh's bounding diagonal
+# Without the base: a vertex curving more than CURVED / --max-radius (1 / mesh units) is part of a
+# detail's core; a core of fewer than CORE vertices is the tessellation's noise; a detail's skirt,
+# which curves less, reaches SKIRT x its cores' circle (pick grows the radius where it is more).
+CURVED, CORE, SKIRT = 2.0, 10, 1.5
+
+
+class Detail(NamedTuple):
+    """A detail found: its name, centre ``at`` (3,) on the host (mesh units), brush ``radius``
+    (mesh units), ``height`` (its highest vertex off the host, radii) and ``vertices`` (its
+    footprint's count)."""
+
+    name: str
+    at: tuple
+    radius: float
+    height: float
+    vertices: int
+
+
+class Harvested(NamedTuple):
+    """A detail and its brush (vdm_mitsuba.brush.Brush, ``info`` as pick's)."""
+
+    detail: Detail
+    brush: object
+
+
+def read_sculpt(config: HarvestConfig, given: dict | None = None) -> PickInputs:
+    """The sculpt and base ``config`` names (or ``given`` in memory: 'mesh', 'base' pairs), checked
+    as pick checks them; InputError, one line naming the input."""
+    mesh, base = read_sculpt_and_base(config, given or {}, "harvest")
+    return PickInputs(mesh, base, None, auto_up(config.mesh))
+
+
+class Sculpt(NamedTuple):
+    """The sculpt welded once for every detail: ``faces`` (F, 3) and polygon ``edges`` (E, 2) over
+    its welded vertices, ``sculpt`` (V, 3) their positions, ``rest`` (V, 3) the base's or None,
+    ``diagonal`` the bounding box's (mesh units)."""
+
+    faces: np.ndarray
+    edges: np.ndarray
+    sculpt: np.ndarray
+    rest: np.ndarray | None
+    diagonal: float
+
+
+def welded_sculpt(inputs: PickInputs) -> Sculpt:
+    """The sculpt welded as the mesh at rest is (pick's weld: VTK opens a mesh at its UV seams)."""
+    mesh, base = inputs.mesh, inputs.base
+    _, faces, welded = weld(*(mesh if base is None else base)[:2])
+    first = np.zeros(welded.max() + 1, np.int64)
+    first[welded[welded >= 0]] = np.flatnonzero(welded >= 0)
+    sculpt = np.asarray(mesh.vertices, np.float64)[first]
+    rest = None if base is None else np.asarray(base.vertices, np.float64)[first]
+    return Sculpt(faces, welded[mesh.edges], sculpt, rest,
+                  float(np.linalg.norm(sculpt.max(axis=0) - sculpt.min(axis=0))))
+
+
+def find_details(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[list, float, Sculpt]:
+    """The details of the sculpt (``Detail``, largest first, named STEM_01, ...), the threshold a
+    vertex stood off by (mesh units; without the base, the curvature, 1 / mesh units) and the
+    welded sculpt."""
+    mesh = welded_sculpt(inputs)
+    largest = config.max_radius or DIAGONAL_SHARE * mesh.diagonal
+    if mesh.rest is None:
+        pieces, displaced, threshold = curved_pieces(mesh, largest)
+        host, lift = mesh.sculpt, None
+    else:
+        lift = np.sqrt(((mesh.sculpt - mesh.rest) ** 2).sum(axis=1))
+        threshold = LIFTED * mesh.diagonal
+        displaced = lift > threshold
+        pieces = connected_pieces(len(lift), mesh.edges, displaced)
+        host = mesh.rest
+    normals = vertex_normals(host, mesh.faces)
+    footprints = [np.flatnonzero(pieces == label) for label in np.unique(pieces[displaced])]
+    if mesh.rest is None:
+        footprints = merged([members for members in footprints if len(members) >= CORE], host, normals)
+    found = []
+    for members in footprints:
+        at, radius, normal = footprint_circle(host[members], normals[members], host, normals)
+        if mesh.rest is None:  # the footprint's normal is the detail's: the host's is its surroundings'
+            around = np.sqrt(((host - at) ** 2).sum(axis=1)) / radius
+            band = (around >= SKIRT) & (around <= 2 * SKIRT) & (normals @ normal > 0)
+            at, radius, normal = footprint_circle(host[members], normals[members], host, normals,
+                                                  normals[band].sum(axis=0) / np.linalg.norm(normals[band].sum(axis=0)))
+            at, height = on_host(mesh, members, at, radius, normal)
+            radius *= SKIRT
+        else:
+            height = float(lift[members].max())
+        height /= radius
+        if height < DETAIL or radius < config.min_radius or radius > largest:
+            continue
+        found.append((radius, at, height, len(members)))
+    found.sort(key=lambda item: -item[0])
+    return ([Detail(f"{stem}_{k + 1:02d}", tuple(float(c) for c in at), float(radius), height, count)
+             for k, (radius, at, height, count) in enumerate(found)], threshold, mesh)
+
+
+def footprint_circle(points: np.ndarray, normals: np.ndarray, host: np.ndarray, host_normals: np.ndarray,
+                     normal: np.ndarray | None = None):
+    """(at (3,), radius) of a footprint's brush: ``points`` (P, 3) its vertices at rest, ``normals``
+    (P, 3) theirs; the circle enclosing them in the plane of their area normal (Badoiu and
+    Clarkson's iteration, within 1 %), its middle lifted onto the host at rest (the ``host`` (V, 3)
+    vertex nearest it along that normal), the radius MARGIN x the circle's."""
+    if normal is None:
+        normal = area_normal(points, normals, points.mean(axis=0), np.inf)
+    if normal is None:
+        normal = normals.sum(axis=0) / np.linalg.norm(normals.sum(axis=0))
+    plane = tangent_frame(normal)[:2]
+    flat = points @ plane.T
+    middle = flat.mean(axis=0)
+    for step in range(1, 200):  # towards the farthest point by 1 / (step + 1): the enclosing circle's middle
+        far = flat[np.argmax(((flat - middle) ** 2).sum(axis=1))]
+        middle = middle + (far - middle) / (step + 1)
+    radius = float(np.sqrt(((flat - middle) ** 2).sum(axis=1).max()))
+    offsets = host @ plane.T - middle
+    across = (offsets ** 2).sum(axis=1) + 1e3 * np.maximum(0.0, -(host_normals @ normal)) ** 2
+    nearest = int(np.argmin(across))
+    at = middle @ plane + normal * float(host[nearest] @ normal)
+    return at, MARGIN * radius, normal
+
+
+def curved_pieces(mesh: Sculpt, largest: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Without the base, where the surface curves more than a host at the ``largest`` scale does:
+    (V,) piece labels, (V,) bool the vertices that curve so, the curvature threshold (1 / mesh
+    units). The curvature at a vertex is 2 |d.n| / e^2 (d: the vertex less its neighbours' mean,
+    e^2 the mean of its edges' squares: 1 / R on a sphere of radius R), averaged over its
+    neighbours twice, so the tessellation's own noise cancels. A detail's top and the hollow
+    round its foot curve so; its flanks, between them, need not (their pieces are merged)."""
+    from .mapping import uniform_laplacian
+
+    laplacian = uniform_laplacian(mesh.edges, len(mesh.sculpt))
+    degree = laplacian.diagonal()
+    offset = (laplacian @ mesh.sculpt) / np.maximum(degree, 1)[:, None]
+    sides = mesh.sculpt[mesh.edges[:, 0]] - mesh.sculpt[mesh.edges[:, 1]]
+    squares = np.bincount(mesh.edges.ravel(), np.repeat((sides ** 2).sum(axis=1), 2), len(degree))
+    squares /= np.maximum(np.bincount(mesh.edges.ravel(), minlength=len(degree)), 1)
+    normals = vertex_normals(mesh.sculpt, mesh.faces)
+    curvature = 2 * np.abs((offset * normals).sum(axis=1)) / np.maximum(squares, 1e-30)
+    for _ in range(2):  # each vertex halfway to its neighbours' mean, (deg k - L k) / deg
+        curvature = (curvature + (degree * curvature - laplacian @ curvature) / np.maximum(degree, 1)) / 2
+    threshold = CURVED / largest
+    curved = curvature > threshold
+    return connected_pieces(len(curved), mesh.edges, curved), curved, threshold
+
+
+def merged(footprints: list, host: np.ndarray, normals: np.ndarray) -> list:
+    """The footprints with those whose enclosing circles (grown by SKIRT) overlap joined, until none do."""
+    while True:
+        circles = [footprint_circle(host[members], normals[members], host, normals) for members in footprints]
+        for i in range(len(footprints)):
+            for j in range(i):
+                (a, ra, _), (b, rb, _) = circles[i], circles[j]
+                if np.linalg.norm(a - b) < SKIRT * (ra + rb):
+                    footprints[j] = np.union1d(footprints[j], footprints[i])
+                    del footprints[i]
+                    break
+            else:
+                continue
+            break
+        else:
+            return footprints
+
+
+def on_host(mesh: Sculpt, members: np.ndarray, at: np.ndarray, radius: float, normal: np.ndarray):
+    """(at (3,), height) without the base: the circle's middle ``at`` moved along ``normal`` onto the
+    host the surface around the footprint continues (the thin-plate fill through it from SKIRT to
+    2 SKIRT x ``radius``: vdm_mitsuba.fitting.heights), and the footprint's highest point above it."""
+    from .heights import HeightFill, choose_quadric
+    from .host import FACING
+    from .ring import POINTS, every
+
+    frame = tangent_frame(normal)
+    local = (mesh.sculpt - at) @ frame.T
+    across = np.sqrt((local[:, :2] ** 2).sum(axis=1)) / radius
+    facing = vertex_normals(mesh.sculpt, mesh.faces) @ normal >= FACING  # not the far side of a closed mesh
+    band = every(np.flatnonzero((across >= SKIRT) & (across <= 2 * SKIRT) & facing), POINTS)
+    if len(band) < 10:
+        return at, float(local[members, 2].max())
+    scaled = local / (SKIRT * radius)  # the band from 1 to 2, as pick's band is in radii (choose_quadric's scale)
+    fill = HeightFill.through(scaled[band, :2], scaled[band, 2], choose_quadric(scaled[band, :2], scaled[band, 2]))
+    lifted = at + normal * SKIRT * radius * float(fill.at(np.zeros((1, 2)))[0])
+    return lifted, SKIRT * radius * float((scaled[members, 2] - fill.at(scaled[members, :2])).max())
+
+
+def pick_detail(inputs: PickInputs, config: HarvestConfig, detail: Detail):
+    """The brush of ``detail``, as ``pick`` with its settings makes it; a ring pick says crosses the
+    detail grows the radius to the one it names (at most twice)."""
+    from ..runs.folder import RunFolder
+    from .run import pick_from_config
+
+    radius = detail.radius
+    for _ in range(3):
+        pick = PickConfig(mesh=config.mesh, at=detail.at, radius=radius, base=config.base,
+                          resolution=config.resolution, up_axis=config.up_axis)
+        try:
+            return pick_from_config(RunConfig(pick=pick), RunFolder(), inputs), radius
+        except InputError as err:
+            larger = _named_radius(err)
+            if larger is None:
+                raise
+            radius = larger
+    return pick_from_config(RunConfig(pick=pick), RunFolder(), inputs), radius
+
+
+def _named_radius(err: InputError) -> float | None:
+    """The radius a crossing refusal names (its hint), or None for another refusal."""
+    return next((float(h.value) for h in err.hints if h.keyword == "radius"), None)
+
+
+def harvest_brushes(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[list, float]:
+    """(every detail's ``Harvested``, the threshold in mesh units); nothing written."""
+    details, threshold, _ = find_details(inputs, config, stem)
+    harvested = []
+    for detail in details:
+        brush, radius = pick_detail(inputs, config, detail)
+        harvested.append(Harvested(detail._replace(radius=radius), brush))
+    harvested.sort(key=lambda item: -item.detail.radius)  # numbered by the radius picked, which pick may grow
+    return [Harvested(item.detail._replace(name=f"{stem}_{k + 1:02d}"), item.brush)
+            for k, item in enumerate(harvested)], threshold
+
+
+def threshold_words(config: HarvestConfig, threshold: float):
+    """The line for a sculpt with no detail: the thresholds it was looked at with."""
+    how = (f"stands off the host at rest by more than {threshold:.3g} units" if config.base else
+           f"curves more than {threshold:.3g} / unit (the host's scale: --max-radius)")
+    return f"{config.mesh or 'the sculpt'}: no detail {how} with a height of at least {DETAIL:g} of its radius; " \
+           "nothing written"
+
+def round_trip(inputs: PickInputs, harvested: Harvested) -> dict | None:
+    """The brush stamped where it was found on the base, against the sculpt: the symmetric surface
+    distance (mean, max; radii) over the vertices either moves; None without the base."""
+    from ..meshes import symmetric_surface_distance
+    from ..stamp import Dab, stamp
+    from .pick import screen_axes
+
+    if inputs.base is None:
+        return None
+    brush, detail = harvested.brush, harvested.detail
+    rest, faces = np.asarray(inputs.base.vertices, np.float64), inputs.base.faces
+    sculpt = np.asarray(inputs.mesh.vertices, np.float64)
+    axes = screen_axes(brush.config.pick.view, brush.config.pick.up_axis, brush.info["axes"][2])[1:]
+    back, _ = stamp(rest, faces, brush.vdm, [Dab(detail.at, detail.radius)], axes)
+    near = np.sqrt(((rest - detail.at) ** 2).sum(axis=1)) < detail.radius  # not another detail's
+    moved = [near & (np.sqrt(((mesh - rest) ** 2).sum(axis=1)) > 0) for mesh in (back, sculpt)]
+    found = symmetric_surface_distance((back, faces), (sculpt, faces), *moved)
+    return {"mean": found["mean"] / detail.radius, "max": found["max"] / detail.radius}
+
+
+def check_folder(out) -> Path:
+    """``out`` as a Path when it is a new or empty folder and real Blender is here to write the library
+    (vdm_mitsuba.blender.library); else InputError, before any work."""
+    from ..blender.library import find_blender_python
+
+    out = Path(out)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise InputError(Words(named("out", str(out)), ": expected a new or empty folder for the brushes"))
+    find_blender_python()
+    return out
+
+
+def write_folder(harvested: list, inputs: PickInputs, config: HarvestConfig, out: Path, stem: str, say) -> list:
+    """Writes each brush (NAME.exr, .toml, .png), the contact sheet, the index and the library into
+    ``out`` (a folder not there yet, or empty), all of it first into a folder beside it, so that a
+    failure leaves nothing; ``say(line)`` as each brush is written. Returns the index's rows."""
+    import json
+    import os
+    import shutil
+
+    from ..blender.library import write_library
+    from ..brush import Brush
+    from ..files import write_png
+    from ..preview import contact_sheet
+    from ..runs.folder import RunFolder
+    from ..vdm import resample
+    from .run import PICK_PREVIEW, save_pick
+
+    out = check_folder(out)
+    partial = out.parent / f".{out.name}.partial-{os.getpid()}"
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    try:
+        rows, sheets = [], []
+        for item in harvested:
+            detail, brush = item
+            save_pick(brush, RunFolder(partial / f"{detail.name}.exr"))
+            trip = round_trip(inputs, item)
+            rows.append({"name": detail.name, "at": list(detail.at), "radius": detail.radius,
+                         "height": detail.height, "view": brush.config.pick.view,
+                         "distance": brush.info["distance"], "round_trip": trip})
+            sheets.append(Brush(resample(brush.vdm, min(brush.resolution, PICK_PREVIEW))).preview(views=1)[None])
+            trip_words = "" if trip is None else (f"; stamped back where found, {trip['mean']:.4f} / "
+                                                  f"{trip['max']:.4f} radii from the sculpt")
+            say(f"wrote {out / detail.name}.exr, .toml and .png: at ({', '.join(f'{c:.4g}' for c in detail.at)}), "
+                f"radius {detail.radius:.4g}, {detail.height:.3g} radii high, view {brush.config.pick.view}"
+                f"{trip_words}")
+        write_png(partial / "contact_sheet.png", contact_sheet(np.concatenate(sheets), min(4, len(sheets))))
+        (partial / "index.json").write_text(json.dumps({"sculpt": config.mesh, "base": config.base,
+                                                        "brushes": rows}, indent=1))
+        (partial / "index.md").write_text(index_table(rows))
+        if out.exists():
+            out.rmdir()
+        partial.rename(out)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    try:
+        write_library([out / f"{row['name']}.exr" for row in rows], out / f"{stem}.blend", catalog=stem,
+                      resolution=library_resolution(config.resolution))
+    except BaseException:
+        shutil.rmtree(out, ignore_errors=True)  # nothing half written
+        raise
+    return rows
+
+
+def library_resolution(resolution: int) -> int | None:
+    """The brushes' size in the library: as picked (None) when it is one Blender's VDM baker writes
+    (a power of two from 128 to 2048, as export requires), else the nearest such."""
+    nearest = int(2 ** np.clip(np.round(np.log2(resolution)), 7, 11))
+    return None if nearest == resolution else nearest
+
+
+def index_table(rows: list) -> str:
+    """The index as a Markdown table: name, centre, radius, height, the pick's and the round trip's distances."""
+    lines = ["| brush | centre | radius | height (radii) | pick distance mean / max | round trip mean / max |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for row in rows:
+        trip = row["round_trip"]
+        lines.append(f"| {row['name']} | ({', '.join(f'{c:.4g}' for c in row['at'])}) | {row['radius']:.4g} | "
+                     f"{row['height']:.3g} | {row['distance']['mean']:.4f} / {row['distance']['max']:.4f} | "
+                     + ("-" if trip is None else f"{trip['mean']:.4f} / {trip['max']:.4f}") + " |")
+    return "\n".join(lines) + "\n"
