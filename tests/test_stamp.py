@@ -166,3 +166,26 @@ def test_cli_mesh_without_faces_is_refused(tmp_path, capsys, brush):
     code = main(["stamp", str(brush), "--on", str(tmp_path / "points.ply"), "--at", "0", "0", "0", "--radius", "1",
                  "--out", str(tmp_path / "out.ply")])
     assert_refused(capsys, code, tmp_path, "points.ply", "faces")
+
+
+def test_stamp_takes_every_view_pick_takes(tmp_path, brush):
+    """A named view, its screen axes as RX,RY,RZ,UX,UY,UZ or as a pair, and the named view of a
+    Y-up mesh turned by --up-axis Y: the same dab; 'auto' and axes that are not square refused."""
+    from vdm_mitsuba.brush import Brush
+
+    exr, brush = brush, Brush.load(brush)
+    named = brush.stamp(on="sphere", at=[(0.0, 1.0, 0.0)], radius=0.5, view="front")[0]
+    right, up = VIEWS["front"]
+    given = brush.stamp(on="sphere", at=[(0.0, 1.0, 0.0)], radius=0.5, view=",".join(map(str, [*right, *up])))[0]
+    pair = brush.stamp(on="sphere", at=[(0.0, 1.0, 0.0)], radius=0.5, view=(right, up))[0]
+    np.testing.assert_array_equal(given, named)
+    np.testing.assert_array_equal(pair, named)
+    vertices, faces = builtin_mesh("sphere")
+    y_up = brush.stamp(on=(vertices[:, [0, 2, 1]] * [1, 1, -1], faces), at=[(0.0, 0.0, -1.0)], radius=0.5,
+                       view="front", up_axis="Y")[0]  # Blender's OBJ axes: (x, y, z) -> (x, z, -y)
+    np.testing.assert_allclose(y_up, named[:, [0, 2, 1]] * [1, 1, -1], atol=1e-6)
+    for view in ("auto", "1,0,0,1,0,0"):
+        with pytest.raises(InputError, match=f"view = '{view}': expected top, bottom"):
+            brush.stamp(on="sphere", at=[(0.0, 1.0, 0.0)], radius=0.5, view=view)
+    assert main(["stamp", str(exr), "--on", "sphere", "--at", "0", "1", "0", "--radius", "0.5", "--view",
+                 ",".join(map(str, [*right, *up])), "--out", str(tmp_path / "s.ply")]) == 0

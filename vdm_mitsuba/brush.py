@@ -115,7 +115,7 @@ class Brush:
         return sheet
 
     def stamp(self, on="plane", at=((0.0, 0.0, 0.0),), radius: float = 1.0, strength: float = 1.0,
-              angle: float = 0.0, view: str = "top", out=None, png=None) -> tuple[np.ndarray, np.ndarray]:
+              angle: float = 0.0, view="top", out=None, png=None, up_axis: str = "Z") -> tuple[np.ndarray, np.ndarray]:
         """Sculpts one Blender VDM dab per point of ``at`` onto a mesh; returns (vertices, faces).
 
         on     : 'plane' (256x256 over [-1.5, 1.5]^2), 'sphere' (unit icosphere), a PLY/OBJ path,
@@ -123,17 +123,20 @@ class Brush:
         at     : (D, 3) dab centres on the surface, mesh units, applied in order.
         radius : brush radius in mesh units.  strength: Blender's slider (squared, as Blender does).
         angle  : brush rotation in degrees, counter-clockwise on screen.  view: the Blender view
-                 the dabs are made in (vdm_mitsuba.stamp.VIEWS).
+                 the dabs are made in, as ``pick`` takes it: a name of vdm_mitsuba.stamp.VIEWS,
+                 'RX,RY,RZ,UX,UY,UZ' or a (right (3,), up (3,)) pair of square unit screen axes in
+                 the mesh's coordinates (a view orbited anywhere).
+        up_axis: the mesh's up axis, which turns the named views as pick's ``up_axis`` does
+                 (Z: the mesh's axes are Blender's; Y for Blender's OBJ export).
         out    : a .ply / .obj to write the sculpted mesh to; ``png``: a PNG of 4 shaded views
                  around the first dab. Both are checked before any work.
         """
         from .meshes import MESH_SUFFIXES, read_mesh, write_mesh
-        from .stamp import VIEWS, Dab, builtin_mesh, stamp
+        from .stamp import Dab, builtin_mesh, stamp
 
         _check_suffix(out, MESH_SUFFIXES, "a mesh file name")
         _check_suffix(png, ".png", "a PNG file name")
-        if view not in VIEWS:
-            raise InputError.bad_value("view", view, f"one of {', '.join(VIEWS)}")
+        axes = stamp_view(view, up_axis)
         if not radius > 0:
             raise InputError.bad_value("radius", radius, "a positive radius in mesh units")
         if isinstance(on, str) and on in ("plane", "sphere"):
@@ -144,7 +147,7 @@ class Brush:
             vertices, faces = (np.asarray(a) for a in on)
         points = np.asarray(at, np.float64).reshape(-1, 3)
         dabs = [Dab(tuple(point), radius, strength, np.deg2rad(angle)) for point in points]
-        moved, frames = stamp(vertices, faces, self.vdm, dabs, VIEWS[view])
+        moved, frames = stamp(vertices, faces, self.vdm, dabs, axes)
         sheet = None
         if png is not None:  # rendered before anything is written: a failure leaves nothing
             from .preview import contact_sheet, shaded_views
@@ -192,6 +195,30 @@ class Brush:
         if clip is not None and prompt is not None:
             clip.check_text(clip_text(prompt))
         return evaluate_vdm(self.vdm, prompt, clip, views, size, note="no clip given")
+
+
+def stamp_view(view, up_axis: str = "Z") -> tuple[np.ndarray, np.ndarray]:
+    """(right (3,), up (3,)) of a stamp's ``view`` in the mesh's axes, every view pick takes but
+    'auto' (a stamp has no region to look at): a named view turned by ``up_axis``, or the screen
+    axes given ('RX,RY,RZ,UX,UY,UZ' or a pair). InputError naming the view otherwise."""
+    from .config import _square_axes, view_vectors
+    from .fitting.frame import UP_AXES
+    from .fitting.pick import screen_axes
+    from .stamp import VIEWS
+
+    expected = f"{', '.join(VIEWS)} or RX,RY,RZ,UX,UY,UZ (two square unit vectors)"
+    if up_axis not in UP_AXES:
+        raise InputError.bad_value("up_axis", up_axis, " or ".join(UP_AXES))
+    if not isinstance(view, str):
+        numbers = np.asarray(view, np.float64).ravel()
+        view = ",".join(map(repr, numbers.tolist())) if numbers.size == 6 else str(view)
+    try:
+        vectors = None if view == "auto" else view_vectors(view)
+    except ValueError:
+        vectors = None
+    if vectors is None or not _square_axes(*vectors):
+        raise InputError.bad_value("view", view, expected)
+    return screen_axes(view, up_axis, None)[1:]
 
 
 def _check_suffix(path, suffixes, what: str) -> None:

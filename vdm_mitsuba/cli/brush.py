@@ -7,6 +7,7 @@ from pathlib import Path
 from .. import axes
 from ..brush import Brush
 from ..files import check_output_path, new_folder
+from ..fitting.frame import UP_AXES
 from ..stamp import VIEWS
 from .args import integer, made_folder, number
 
@@ -65,7 +66,10 @@ def add_brush_commands(commands):
     stamp.add_argument("--angle", type=number, default=0.0,
                        help="brush rotation in degrees, counter-clockwise on screen (default 0)")
     stamp.add_argument("--view", default="top", help="Blender view the dabs are made in: "
-                       f"{', '.join(VIEWS)} (default top: brush X = +X on a +Z surface)")
+                       f"{', '.join(VIEWS)} (default top: brush X = +X on a +Z surface), or RX,RY,RZ,UX,UY,UZ "
+                       "(screen right and up in the mesh's coordinates), as pick takes it")
+    stamp.add_argument("--up-axis", default="Z", choices=UP_AXES, help="the mesh's up axis, which turns the named "
+                       "views as pick's does (default Z: the mesh's axes are Blender's; Y for Blender's OBJ export)")
     _in_axes(stamp)
     stamp.add_argument("--out", required=True, type=Path, help="output mesh, .ply or .obj")
     stamp.add_argument("--png", type=Path, help="also render 4 shaded views around the first dab")
@@ -113,7 +117,8 @@ def run_preview(args) -> int:
 
 def run_stamp(args) -> int:
     on = args.on if args.on in ("plane", "sphere") else Path(args.on)
-    _read_brush(args).stamp(on, args.at, args.radius, args.strength, args.angle, args.view, args.out, args.png)
+    _read_brush(args).stamp(on, args.at, args.radius, args.strength, args.angle, args.view, args.out, args.png,
+                            args.up_axis)
     dabs = len(args.at)
     print(f"wrote {args.out}" + (f" and {args.png}" if args.png else "") + f" ({dabs} dab{'s' * (dabs > 1)})")
     return 0
