@@ -158,3 +158,28 @@ def test_the_command_writes_the_library_and_each_toml_remakes_its_brush(sculpts,
     subprocess.run([sys.executable, "-m", "vdm_mitsuba.cli", "pick", "--config", str(out / "cylinder_details_02.toml"),
                     "--out", str(again), "--quiet"], check=True, capture_output=True, timeout=300)
     assert again.read_bytes() == (out / "cylinder_details_02.exr").read_bytes()
+
+
+def test_a_radius_whose_ring_crosses_the_detail_is_said_with_the_radius_to_use(sculpts):
+    """The bump dabbed at 0.8 (its footprint 0.56: the VDM is zero past 0.7 of its radius) picked
+    at 0.4 with the host estimated: the crossing said, with the smallest radius whose ring stays at
+    rest, and that radius picks it within the issue's bounds."""
+    import re
+
+    vdm_name, at, radius = DABS["sphere"][0]
+    with pytest.raises(vm.InputError) as refused:
+        vm.pick(sculpts / "sphere_details.ply", at=at, radius=0.4, resolution=RESOLUTION)
+    found = re.fullmatch(r"radius = 0\.4: the ring at that radius crosses the detail around at 0 0 3 \(the surface "
+                         r"just outside it stands 0\.\d+ radii off the host the band beyond continues\); expected "
+                         r"radius=(0\.5\d+) or more, the smallest whose ring stays at rest", str(refused.value))
+    assert found, refused.value
+    enough = float(found.group(1))
+    picked = vm.pick(sculpts / "sphere_details.ply", at=at, radius=enough, resolution=RESOLUTION)
+    back = stamped_back(sculpts, "sphere", _found(at, enough, picked))
+    assert back["mean"] < ESTIMATED[0] and back["max"] < ESTIMATED[1], back
+
+
+def _found(at, radius, brush):
+    from vdm_mitsuba.fitting.harvest import Detail, Harvested
+
+    return Harvested(Detail("picked", tuple(at), radius, 0.0, 0), brush)

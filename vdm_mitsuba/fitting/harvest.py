@@ -38,9 +38,12 @@ DETAIL = 0.01  # radii: a footprint whose highest vertex stands less off the hos
 MARGIN = 1.05  # the brush radius over the footprint's enclosing circle's
 DIAGONAL_SHARE = 0.25  # --max-radius 0: this share of the mesh's bounding diagonal
 # Without the base: a vertex curving more than CURVED / --max-radius (1 / mesh units) is part of a
-# detail's core; a core of fewer than CORE vertices is the tessellation's noise; a detail's skirt,
-# which curves less, reaches SKIRT x its cores' circle (pick grows the radius where it is more).
-CURVED, CORE, SKIRT = 2.0, 10, 1.5
+# detail's core; a core of fewer than CORE vertices is the tessellation's noise; the surface from
+# SKIRT to 2 SKIRT x the cores' circle is the host the centre is lifted onto. A detail's skirt
+# curves less than its core, so its first radius is often short of it: pick then names the
+# smallest radius whose ring is at rest, and the brush is picked at CLEAR x that one (a ring just
+# at rest lies where the skirt is below pick's threshold, not at 0).
+CURVED, CORE, SKIRT, CLEAR = 2.0, 10, 1.5, 1.25
 
 
 class Detail(NamedTuple):
@@ -118,10 +121,11 @@ def find_details(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[
         if mesh.rest is None:  # the footprint's normal is the detail's: the host's is its surroundings'
             around = np.sqrt(((host - at) ** 2).sum(axis=1)) / radius
             band = (around >= SKIRT) & (around <= 2 * SKIRT) & (normals @ normal > 0)
-            at, radius, normal = footprint_circle(host[members], normals[members], host, normals,
-                                                  normals[band].sum(axis=0) / np.linalg.norm(normals[band].sum(axis=0)))
+            if band.any():
+                facing = normals[band].sum(axis=0)
+                at, radius, normal = footprint_circle(host[members], normals[members], host, normals,
+                                                      facing / np.linalg.norm(facing))
             at, height = on_host(mesh, members, at, radius, normal)
-            radius *= SKIRT
         else:
             height = float(lift[members].max())
         height /= radius
@@ -182,13 +186,14 @@ def curved_pieces(mesh: Sculpt, largest: float) -> tuple[np.ndarray, np.ndarray,
 
 
 def merged(footprints: list, host: np.ndarray, normals: np.ndarray) -> list:
-    """The footprints with those whose enclosing circles (grown by SKIRT) overlap joined, until none do."""
+    """The footprints with those whose enclosing circles overlap joined, until none do (a detail's top
+    and the hollow round its foot; two details whose cores are apart stay two)."""
     while True:
         circles = [footprint_circle(host[members], normals[members], host, normals) for members in footprints]
         for i in range(len(footprints)):
             for j in range(i):
                 (a, ra, _), (b, rb, _) = circles[i], circles[j]
-                if np.linalg.norm(a - b) < SKIRT * (ra + rb):
+                if np.linalg.norm(a - b) < (ra + rb) / MARGIN:
                     footprints[j] = np.union1d(footprints[j], footprints[i])
                     del footprints[i]
                     break
@@ -222,7 +227,7 @@ def on_host(mesh: Sculpt, members: np.ndarray, at: np.ndarray, radius: float, no
 
 def pick_detail(inputs: PickInputs, config: HarvestConfig, detail: Detail):
     """The brush of ``detail``, as ``pick`` with its settings makes it; a ring pick says crosses the
-    detail grows the radius to the one it names (at most twice)."""
+    detail grows the radius to CLEAR x the one it names (at most twice)."""
     from ..runs.folder import RunFolder
     from .run import pick_from_config
 
@@ -236,7 +241,7 @@ def pick_detail(inputs: PickInputs, config: HarvestConfig, detail: Detail):
             larger = _named_radius(err)
             if larger is None:
                 raise
-            radius = larger
+            radius = CLEAR * larger
     return pick_from_config(RunConfig(pick=pick), RunFolder(), inputs), radius
 
 
