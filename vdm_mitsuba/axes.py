@@ -53,3 +53,15 @@ def from_blender(vdm: np.ndarray, preset: str, flip_x: bool = False, flip_y: boo
     """(R, R, 3) VDM in Blender's channels -> ``preset``'s channels, then R and/or G negated."""
     flips = np.diag([-1.0 if flip_x else 1.0, -1.0 if flip_y else 1.0, 1.0]).astype(np.float32)
     return (vdm @ (flips @ MATRICES[check_preset(preset)].T).T).astype(np.float32)
+
+
+def rotation(up: str) -> np.ndarray:
+    """(3, 3) the rotation taking the file's axis ``up`` ('Y', 'NEGATIVE_X', ...) onto +Z about the
+    axis square to both (about X for -Z): brush = rotation @ file."""
+    axis = np.zeros(3)
+    axis["XYZ".index(up[-1])] = -1.0 if up.startswith("NEGATIVE_") else 1.0
+    if abs(axis[2]) == 1:
+        return np.diag([1.0, axis[2], axis[2]])
+    k = np.cross(axis, [0.0, 0.0, 1.0])  # unit: axis is square to Z
+    turn = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + turn + turn @ turn  # Rodrigues' formula at 90 degrees

@@ -23,7 +23,7 @@ from .backend import DEVICES
 from .diffusion import DEFAULT_MODEL, GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT, PRECISIONS
 from .errors import InputError
 from .naming import config_path, prompt_of
-from .stamp import VIEWS
+from .stamp import VIEWS, square_axes, view_vectors
 from .vdm import MIN_RESOLUTION
 from .wording import Words, setting
 
@@ -34,8 +34,6 @@ MASK_RATIOS = {"surface details": 0.5, "geometric structures": 1.0}
 # The normal maps' space (vdm_mitsuba.render): the release's first-view clip space, each view's
 # camera frame, or brush (world) space.
 NORMAL_SPACES = ("release", "camera", "world")
-
-
 
 
 @dataclass
@@ -267,32 +265,11 @@ class FitConfig:
         _check_option(self, "fit", "up_axis", " or ".join(UP_AXES))
 
 
-def view_vectors(view: str) -> tuple | None:
-    """A pick's ``view`` text as its (right, up) screen axes, each (3,) floats: a name of
-    vdm_mitsuba.stamp.VIEWS (Blender's numpad views) or six numbers 'RX,RY,RZ,UX,UY,UZ' (a view
-    orbited anywhere); None for 'auto'. Raises ValueError for anything else."""
-    if view == "auto":
-        return None
-    if view in VIEWS:
-        return tuple(tuple(float(c) for c in axis) for axis in VIEWS[view])
-    numbers = [float(part) for part in view.split(",")]
-    if len(numbers) != 6 or not all(math.isfinite(c) for c in numbers):
-        raise ValueError(view)
-    return tuple(numbers[:3]), tuple(numbers[3:])
-
-
 def _view(text) -> bool:
     try:
-        return isinstance(text, str) and (view_vectors(text) is None or _square_axes(*view_vectors(text)))
+        return isinstance(text, str) and (view_vectors(text) is None or square_axes(*view_vectors(text)))
     except ValueError:
         return False
-
-
-def _square_axes(right, up) -> bool:
-    """Screen axes a view can have: both of unit length and square to each other (1e-3)."""
-    lengths = [math.sqrt(sum(c * c for c in axis)) for axis in (right, up)]
-    square = abs(sum(a * b for a, b in zip(right, up, strict=True))) <= 1e-3
-    return square and all(abs(length - 1) <= 1e-3 for length in lengths)
 
 
 @dataclass(frozen=True)
@@ -345,6 +322,40 @@ class PickConfig:
 
 
 @dataclass(frozen=True)
+class HarvestConfig:
+    """``harvest``: every detail of a sculpt picked as a brush (vdm_mitsuba.fitting.harvest).
+
+    mesh: the sculpt (PLY or OBJ).  base: the mesh at rest (same vertices), or '' to estimate the
+    host.  min_radius, max_radius: mesh units, the details' brush radii kept (0: no least; 0: a
+    quarter of the mesh's bounding diagonal, the scale the host is estimated at without the
+    base).  resolution: VDM pixels per side of each brush.  up_axis: as pick's.
+    """
+
+    mesh: str = ""
+    base: str = option("", "--base", "Mesh at rest", "the mesh before the details (same vertices); without it the "
+                       "host at rest is estimated at the --max-radius scale")
+    min_radius: float = option(0.0, "--min-radius", "Least radius (mesh units)", "details whose brush radius is "
+                               "smaller are left out (default 0: none)", limits=(0, None))
+    max_radius: float = option(0.0, "--max-radius", "Largest radius (mesh units)", "details whose brush radius is "
+                               "larger are left out, and the host is estimated at this scale (default 0: a quarter "
+                               "of the mesh's bounding diagonal)", limits=(0, None))
+    resolution: int = option(512, "--resolution", "Brush size (px)", "VDM pixels per side of each brush",
+                             limits=(MIN_RESOLUTION, None))
+    up_axis: str = option("auto", "--up-axis", "Up axis", "the file's up axis, so that the views mean what they mean "
+                          f"in Blender (auto: {FILE_UP['.obj']} for OBJ, {FILE_UP['.ply']} for PLY)", UP_AXES)
+
+    def __post_init__(self):
+        _require(isinstance(self.mesh, str), "harvest", "mesh", self.mesh, "a file path")
+        _require(isinstance(self.base, str), "harvest", "base", self.base, "a mesh path or '' for none")
+        for name in ("min_radius", "max_radius"):
+            _check_option(self, "harvest", name, "a radius of {low} or more, mesh units")
+        if self.max_radius and self.min_radius > self.max_radius:
+            raise FieldError("harvest", "min_radius", self.min_radius, f"at most --max-radius {self.max_radius:g}")
+        _check_option(self, "harvest", "resolution", "an integer of at least {low}")
+        _check_option(self, "harvest", "up_axis", " or ".join(UP_AXES))
+
+
+@dataclass(frozen=True)
 class GuidanceConfig:
     """Text guidance (paper section 3.3; template and negative prompt from the release).
 
@@ -383,7 +394,7 @@ def _number(value) -> bool:
 
 
 SECTIONS = {"grid": GridConfig, "render": RenderConfig, "optim": OptimConfig, "fit": FitConfig,
-            "guidance": GuidanceConfig, "pick": PickConfig}
+            "guidance": GuidanceConfig, "pick": PickConfig, "harvest": HarvestConfig}
 
 
 @dataclass(frozen=True)
@@ -394,6 +405,7 @@ class RunConfig:
     fit: FitConfig | None = None
     guidance: GuidanceConfig | None = None
     pick: PickConfig | None = None
+    harvest: HarvestConfig | None = None
 
     def __post_init__(self):
         if self.guidance is not None:  # the guidance's views are of a brush seen from above
@@ -403,8 +415,10 @@ class RunConfig:
             check_device_precision(self.render.device, self.guidance.precision)
 
     def to_dict(self) -> dict:
-        """The sections set, as dicts; a pick's its own alone (it renders and optimises nothing)."""
-        sections = ("pick",) if self.pick is not None else tuple(SECTIONS)
+        """The sections set, as dicts; a pick's or a harvest's its own alone (it renders and optimises nothing)."""
+        alone = [name for name, command in COMMANDS.items() if command.sections == (name,)
+                 and getattr(self, name) is not None]
+        sections = alone or tuple(SECTIONS)
         return {k: v for k, v in dataclasses.asdict(self).items() if v is not None and k in sections}
 
     def differences(self, other: "RunConfig") -> list[tuple[str, object, object]]:
@@ -505,6 +519,7 @@ COMMANDS = {
                     "render": {"resolution": 256, "normal_space": "world", "elevation_min": -10.0},
                     "fit": {"surface_samples": 16384}}, {}),
     "pick": Command(("pick",), ("pick", "mesh"), {}, {}),
+    "harvest": Command(("harvest",), ("harvest", "mesh"), {}, {}),
 }
 
 

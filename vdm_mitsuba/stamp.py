@@ -18,10 +18,12 @@ brushes/draw_vector_displacement.cc; tests/integration/test_blender.py checks th
 Anchored strokes only choose r and a interactively: the drag length is the radius and the drag
 direction the angle, with a drag straight down the screen giving a = 0 (an upright brush).
 """
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from .axes import rotation
 from .errors import InputError
 from .grid import grid_faces
 from .meshes import vertex_normals
@@ -48,6 +50,40 @@ class Dab:
     radius: float
     strength: float = 1.0
     angle: float = 0.0
+
+
+def view_vectors(view: str) -> tuple | None:
+    """A pick's ``view`` text as its (right, up) screen axes, each (3,) floats: a name of
+    VIEWS (Blender's numpad views) or six numbers 'RX,RY,RZ,UX,UY,UZ' (a view
+    orbited anywhere); None for 'auto'. Raises ValueError for anything else."""
+    if view == "auto":
+        return None
+    if view in VIEWS:
+        return tuple(tuple(float(c) for c in axis) for axis in VIEWS[view])
+    numbers = [float(part) for part in view.split(",")]
+    if len(numbers) != 6 or not all(math.isfinite(c) for c in numbers):
+        raise ValueError(view)
+    return tuple(numbers[:3]), tuple(numbers[3:])
+
+
+def square_axes(right, up) -> bool:
+    """Screen axes a view can have: both of unit length and square to each other (1e-3)."""
+    lengths = [math.sqrt(sum(c * c for c in axis)) for axis in (right, up)]
+    square = abs(sum(a * b for a, b in zip(right, up, strict=True))) <= 1e-3
+    return square and all(abs(length - 1) <= 1e-3 for length in lengths)
+
+
+def screen_axes(view: str, up_axis: str, normal: np.ndarray) -> tuple[str, np.ndarray, np.ndarray]:
+    """The view's name (for 'auto', the numpad view looking most directly along -``normal``) and
+    its screen right and up in the file's axes: Blender's named views turned by the up axis."""
+    to_file = rotation(up_axis).T  # Blender's world axes (Z up) in the file's
+    named = {name: (to_file @ right, to_file @ up) for name, (right, up) in VIEWS.items()}
+    if view == "auto":
+        view = max(named, key=lambda name: float(np.cross(*named[name]) @ normal))  # towards the viewer
+    if view in named:
+        return view, *named[view]
+    right, up = view_vectors(view)
+    return view, np.asarray(right, float), np.asarray(up, float)
 
 
 def area_normal(vertices: np.ndarray, normals: np.ndarray, center: np.ndarray, radius: float) -> np.ndarray:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..axes import FILE_UP
+from ..axes import FILE_UP, rotation
 from ..errors import InputError
 from ..wording import Words, hint
 
@@ -28,18 +28,6 @@ FLAT = 1e-3  # radii: a ring vertex this far off the ring's plane is displaced (
 # 1 - 1/R of it, and the result stays bit for bit what it was before frames were read.
 BRUSH_SPAN = (0.9, 1 + FLAT)
 KNOWN = {FILE_UP[".obj"]: " (Blender's, ZBrush's and 3D-Coat's OBJ default)"}
-
-
-def rotation(up: str) -> np.ndarray:
-    """(3, 3) the rotation taking the file's axis ``up`` ('Y', 'NEGATIVE_X', ...) onto +Z about the
-    axis square to both (about X for -Z): brush = rotation @ file."""
-    axis = np.zeros(3)
-    axis["XYZ".index(up[-1])] = -1.0 if up.startswith("NEGATIVE_") else 1.0
-    if abs(axis[2]) == 1:
-        return np.diag([1.0, axis[2], axis[2]])
-    k = np.cross(axis, [0.0, 0.0, 1.0])  # unit: axis is square to Z
-    turn = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + turn + turn @ turn  # Rodrigues' formula at 90 degrees
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..axes import FILE_UP
-from ..config import PickConfig, view_vectors
+from ..config import PickConfig
 from ..errors import InputError
 from ..exchange.meshes import MeshFile, mesh_from_arrays, read_mesh_file
 from ..grid import grid_faces, vdm_to_vertices
@@ -37,11 +37,11 @@ from ..meshes import (
     vertex_normals,
     weld,
 )
-from ..stamp import NORMAL_RADIUS_FACTOR, VIEWS, area_normal, brush_frame
+from ..stamp import NORMAL_RADIUS_FACTOR, VIEWS, area_normal, brush_frame, screen_axes
 from ..vdm import zero_border
 from ..wording import Words, bare, hint, named, setting
 from .bake import UVError, bake_points, points_to_vdm, signed_areas
-from .frame import border_vertices, rotation
+from .frame import border_vertices
 from .host import BAND, Host, estimate_host
 from .mapping import topology_problem, worst_stretch
 from .ring import CROSSED, MOVED, SETTLED, band_misfit, resting_scale
@@ -96,17 +96,30 @@ def read_inputs(config: PickConfig, given: dict | None = None) -> PickInputs:
     input, for one that cannot be read, a base that does not match and faces that name none or
     do not exist; and for a centre farther than the radius from the surface."""
     given = given or {}
-    if "mesh" not in given and not config.mesh:
-        raise InputError("pick: expected a mesh (a .ply or .obj path, or a (vertices, faces) pair)")
-    mesh = _read_mesh(given.get("mesh"), config.mesh, "mesh")
-    base = _read_mesh(given.get("base"), config.base, "base") if "base" in given or config.base else None
-    if base is not None:
-        _check_base(base, mesh, config.base or "base")
+    mesh, base = read_sculpt_and_base(config, given, "pick")
     faces = None
     if "faces" in given or config.faces:
         faces = _read_faces(given.get("faces"), config.faces, mesh)
     check_centre(config, mesh if base is None else base)
-    return PickInputs(mesh, base, faces, FILE_UP.get(Path(config.mesh).suffix.lower(), "Z"))
+    return PickInputs(mesh, base, faces, auto_up(config.mesh))
+
+
+def auto_up(path: str) -> str:
+    """The up axis 'auto' stands for in the file ``path``: Y for an OBJ, Z otherwise."""
+    return FILE_UP.get(Path(path).suffix.lower(), "Z")
+
+
+def read_sculpt_and_base(config, given: dict, command: str) -> tuple[MeshFile, MeshFile | None]:
+    """The sculpt and the base (or None) ``config`` names (its ``mesh`` and ``base`` paths), or
+    ``given`` in memory instead; InputError, one line naming the input, for one that cannot be
+    read and a base that does not match."""
+    if "mesh" not in given and not config.mesh:
+        raise InputError(f"{command}: expected a mesh (a .ply or .obj path, or a (vertices, faces) pair)")
+    mesh = _read_mesh(given.get("mesh"), config.mesh, "mesh")
+    base = _read_mesh(given.get("base"), config.base, "base") if "base" in given or config.base else None
+    if base is not None:
+        _check_base(base, mesh, config.base or "base")
+    return mesh, base
 
 
 def _read_mesh(array, path: str, keyword: str) -> MeshFile:
@@ -218,18 +231,6 @@ def radius_given(config: PickConfig):
 
 
 # --- 3. the host at rest and the frame ---
-
-def screen_axes(view: str, up_axis: str, normal: np.ndarray) -> tuple[str, np.ndarray, np.ndarray]:
-    """The view's name (for 'auto', the numpad view looking most directly along -``normal``) and
-    its screen right and up in the file's axes: Blender's named views turned by the up axis."""
-    to_file = rotation(up_axis).T  # Blender's world axes (Z up) in the file's
-    named = {name: (to_file @ right, to_file @ up) for name, (right, up) in VIEWS.items()}
-    if view == "auto":
-        view = max(named, key=lambda name: float(np.cross(*named[name]) @ normal))  # towards the viewer
-    if view in named:
-        return view, *named[view]
-    right, up = view_vectors(view)
-    return view, np.asarray(right, float), np.asarray(up, float)
 
 
 def known_host(rest: np.ndarray, faces: np.ndarray, region: Region, frame_of) -> Host:
