@@ -3,7 +3,7 @@
 #  - libLLVM 16+ for Dr.Jit's llvm backend (Debian 12's default LLVM 15 aborts Dr.Jit 1.5)
 #  - Mesa's EGL and software GL for VTK's off-screen previews on a machine without a display
 #  - Chromium for the studio's browser tests (Playwright drives Debian's)
-#  - .venv at the repository root with the package, its test extras and Ray (batch --ray)
+#  - .venv at the repository root with the package, all its extras (text guidance, studio, Ray) and its test tools
 #  - .venv-blender with real Blender as the bpy module (scripts/setup_blender.sh), for
 #    blender-library, the studio's Blender download, the Blender extension and their tests
 set -euo pipefail
@@ -54,11 +54,11 @@ if [ ! -x .venv/bin/python ]; then
   echo "setup: creating .venv with $("$PYTHON" --version)"
   "$PYTHON" -m venv .venv
 fi
-if ! .venv/bin/python -c "import vdm_mitsuba, pytest, cholespy, ray" 2>/dev/null \
+if ! .venv/bin/python -c "import vdm_mitsuba, pytest, cholespy, ray, diffusers, gradio" 2>/dev/null \
    || [ pyproject.toml -nt .venv/.installed ]; then
   echo "setup: installing vdm-mitsuba and its dependencies into .venv"
   .venv/bin/python -m pip install -q --upgrade pip
-  .venv/bin/python -m pip install -q -e ".[test,ray]"
+  .venv/bin/python -m pip install -q -e ".[all,test]"
   touch .venv/.installed
 fi
 bash scripts/setup_blender.sh

@@ -165,3 +165,31 @@ def test_ply_files_read_as_vtk_reads_them(tmp_path, binary):
         assert np.array_equal(ours.points, theirs.points) and np.array_equal(ours.faces, theirs.faces), name
         assert np.array_equal(ours.active_texture_coordinates, theirs.active_texture_coordinates), name
         assert theirs.active_texture_coordinates is not None and theirs.n_cells > 0
+
+
+def test_ply_triangles_and_quads_split_as_vtk_splits_them(tmp_path):
+    """A PLY of triangles and quads is read without VTK (Blender's Python has none): the same
+    triangles, polygon numbers and sides as VTK's reading of it (the oracle), on quads of every
+    shape, squares (a tie between the diagonals) included."""
+    import pyvista as pv
+
+    from vdm_mitsuba.exchange.meshes import ply_mesh_file, ply_polydata
+    from vdm_mitsuba.exchange.ply import read_ply
+    from vdm_mitsuba.meshes import polygon_edges
+
+    rng = np.random.default_rng(3)
+    plane = pv.Plane(i_resolution=9, j_resolution=7)
+    plane.points[:, :2] += rng.uniform(-0.04, 0.04, (plane.n_points, 2)) * (rng.random((plane.n_points, 1)) < 0.6)
+    plane.points[:, 2] = rng.uniform(0, 0.2, plane.n_points) * (rng.random(plane.n_points) < 0.5)
+    squares = pv.Plane(center=(0, 3, 0), i_resolution=4, j_resolution=4)
+    mixed = plane.merge(pv.Plane(center=(3, 0, 0), i_resolution=3, j_resolution=2).triangulate()).merge(squares)
+    mixed.save(str(tmp_path / "mixed.ply"), binary=True)
+    ply = read_ply(tmp_path / "mixed.ply")
+    ours = ply_mesh_file(tmp_path / "mixed.ply", ply)
+    vtk = ply_polydata(ply)
+    assert np.array_equal(ours.edges, polygon_edges(vtk))
+    vtk.cell_data["polygon"] = np.arange(vtk.n_cells)
+    split = vtk.triangulate()
+    assert np.array_equal(ours.faces, split.faces.reshape(-1, 4)[:, 1:])
+    assert np.array_equal(ours.polygons, split.cell_data["polygon"])
+    assert (ply.sizes == 4).sum() > 50 and (ply.sizes == 3).sum() > 0

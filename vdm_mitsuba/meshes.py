@@ -9,12 +9,35 @@ def polygon_edges(mesh) -> np.ndarray:
 
     polys = mesh.GetPolys()
     corners = vtk_to_numpy(polys.GetConnectivityArray()).astype(np.int64)
-    offsets = vtk_to_numpy(polys.GetOffsetsArray()).astype(np.int64)
-    sizes = np.diff(offsets)
+    return polygon_sides(corners, np.diff(vtk_to_numpy(polys.GetOffsetsArray()).astype(np.int64)))
+
+
+def polygon_sides(corners: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """(E, 2) int64 the sides, corner k to corner k + 1, of polygons given as (K,) corners in turn
+    and (F,) sizes; a polygon of fewer than two corners has none."""
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
     following = np.arange(len(corners)) + 1
-    following[offsets[1:] - 1] = offsets[:-1]  # the last corner of each polygon closes it
+    following[offsets[1:][sizes > 0] - 1] = offsets[:-1][sizes > 0]  # the last corner of each polygon closes it
     keep = np.repeat(sizes >= 2, sizes)
     return np.stack([corners, corners[following % max(len(corners), 1)]], axis=1)[keep]
+
+
+def split_quads(vertices: np.ndarray, corners: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 3) int64 triangles of triangles and quads given as (K,) corners and (F,) sizes (3 or 4),
+    and (T,) int64 the polygon each came from: a quad split along its shorter diagonal, corners 1
+    to 3 on a tie, as VTK's vtkQuad::Triangulate does (pyvista's ``triangulate``), so a PLY reads to
+    the same triangles with or without VTK."""
+    quad = sizes == 4
+    start = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    c0, c1, c2, c3 = corners[start], corners[start + 1], corners[start + 2], corners[start + np.where(quad, 3, 2)]
+    points = np.asarray(vertices, np.float64)
+    along_02 = ((points[c0] - points[c2]) ** 2).sum(1) < ((points[c1] - points[c3]) ** 2).sum(1)
+    first = np.where(along_02[:, None], np.stack([c0, c1, c2], 1), np.stack([c0, c1, c3], 1))
+    second = np.where(along_02[:, None], np.stack([c0, c2, c3], 1), np.stack([c1, c2, c3], 1))
+    first[~quad] = np.stack([c0, c1, c2], 1)[~quad]
+    triangles = np.stack([first, second], 1).reshape(-1, 3)  # each polygon's triangles in turn
+    keep = np.stack([np.ones(len(sizes), bool), quad], 1).reshape(-1)
+    return triangles[keep], np.repeat(np.arange(len(sizes), dtype=np.int64), np.where(quad, 2, 1))
 
 
 def triangle_edges(faces: np.ndarray) -> np.ndarray:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from ..errors import exit_status
+from ..extras import check_extras
 from ..progress import quiet_libraries
 from .batch import BATCH_COMMANDS, add_batch_command
 from .brush import BRUSH_COMMANDS, add_brush_commands
@@ -30,6 +31,14 @@ REGISTRY = (
     (add_extension_commands, EXTENSION_COMMANDS),
 )
 COMMANDS = {name: run for _, commands in REGISTRY for name, run in commands.items()}
+# The extras (vdm_mitsuba.extras) a command needs, from its arguments; the others need only the core.
+NEEDS = {
+    "generate": lambda args: ["text"],
+    "batch": lambda args: ["text"] + (["ray"] if args.ray else []),
+    "prompt-weights": lambda args: ["text"],
+    "studio": lambda args: ["studio"],
+    "eval": lambda args: ["text"] if args.clip else [],  # CLIP; --no-clip needs none
+}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -54,9 +63,15 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     to_continue = ("rerun the same command to continue (finished brushes are kept)" if args.command == "batch"
                    else "rerun the same command with --resume to continue")
-    return exit_status(f"vdm-mitsuba {args.command}", lambda: COMMANDS[args.command](args), to_continue,
+    return exit_status(f"vdm-mitsuba {args.command}", lambda: run(args), to_continue,
                        "no output was written", command_parsers(parser)[args.command],
                        None if args.error_json is None else lambda err: write_fields(args.error_json, err))
+
+
+def run(args) -> int:
+    """The command ``args`` names, once the extras it needs are found installed."""
+    check_extras(args.command, NEEDS.get(args.command, lambda _: [])(args))
+    return COMMANDS[args.command](args)
 
 
 def write_fields(path: Path, err) -> None:

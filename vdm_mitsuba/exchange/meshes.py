@@ -6,7 +6,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import InputError
-from ..meshes import polygon_edges, triangle_edges, vertex_normals
+from ..meshes import polygon_edges, polygon_sides, split_quads, triangle_edges, vertex_normals
 from .atomic import atomic_path
 from .images import read_vtk
 from .obj import check_obj
@@ -47,18 +47,21 @@ def read_mesh_file(path) -> MeshFile:
     ``vt`` or ``vn``. PLY is read by vdm_mitsuba.exchange.ply, OBJ checked by vdm_mitsuba.exchange.obj before VTK
     reads it: a broken file is one InputError, never a crash or VTK's log.
     """
-    import pyvista as pv
-
     path = Path(path)
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise InputError(f"{path}: expected a mesh file ending in {' or '.join(MESH_SUFFIXES)}")
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     if path.suffix.lower() == ".ply":
-        mesh = ply_polydata(read_ply(path))
+        ply = read_ply(path)
+        if ply.sizes.max(initial=3) <= 4:  # a sculpt's triangles and quads: no VTK (Blender's Python has none)
+            return ply_mesh_file(path, ply)
+        mesh = ply_polydata(ply)
     else:
         check_obj(path)
         mesh = read_vtk(path, "OBJ mesh")
+    import pyvista as pv
+
     if not isinstance(mesh, pv.PolyData):
         mesh = mesh.extract_surface()
     edges = polygon_edges(mesh)
@@ -79,6 +82,19 @@ def read_mesh_file(path) -> MeshFile:
             raise InputError(f"{path}: expected finite texture coordinates, found NaN or Inf")
     polygons = np.asarray(mesh.cell_data["vdm_mitsuba_polygon"], np.int64)[mesh.n_cells - len(faces):]
     return MeshFile(vertices, faces.astype(np.uint32), uvs, edges, polygons)
+
+
+def ply_mesh_file(path: Path, ply: PlyMesh) -> MeshFile:
+    """The MeshFile of a checked PLY mesh of triangles and quads, split as VTK splits them."""
+    faces, polygons = split_quads(ply.vertices, ply.corners, ply.sizes)
+    if len(ply.vertices) == 0 or len(faces) == 0:
+        raise InputError(f"{path}: expected a mesh with triangles, "
+                         f"found {len(ply.vertices)} vertices and {len(faces)} faces")
+    if not np.isfinite(ply.vertices).all():
+        raise InputError(f"{path}: expected finite vertex positions, found NaN or Inf")
+    if ply.uvs is not None and not np.isfinite(ply.uvs).all():
+        raise InputError(f"{path}: expected finite texture coordinates, found NaN or Inf")
+    return MeshFile(ply.vertices, faces.astype(np.uint32), ply.uvs, polygon_sides(ply.corners, ply.sizes), polygons)
 
 
 def mesh_from_arrays(mesh, name: str, expected: str = "a path or a (vertices, faces) pair") -> MeshFile:
