@@ -39,3 +39,15 @@ def test_an_unknown_device_is_named_as_the_api_takes_it():
     with pytest.raises(InputError) as raised:
         check_device("tpu")
     assert (str(raised.value), raised.value.keyword) == ("device = 'tpu': expected one of cpu, cuda", "device")
+
+
+def test_llvm_found_where_each_system_keeps_it():
+    """Homebrew's versioned folders on macOS give the version; Windows' LLVM-C.dll has none in its name."""
+    from vdm_mitsuba.backend import LLVM_FIX, LLVM_GLOBS
+
+    assert llvm_version("/opt/homebrew/Cellar/llvm/19.1.7/lib/libLLVM.dylib") == 19
+    assert llvm_version("/usr/local/Cellar/llvm@18/18.1.8/lib/libLLVM.dylib") == 18
+    assert llvm_version("C:\\Program Files\\LLVM\\bin\\LLVM-C.dll") is None
+    assert find_libllvm(["/opt/homebrew/Cellar/llvm/19.1.7/lib/libLLVM.dylib",
+                         "/opt/homebrew/Cellar/llvm@15/15.0.7/lib/libLLVM.dylib"]).endswith("19.1.7/lib/libLLVM.dylib")
+    assert set(LLVM_GLOBS) == set(LLVM_FIX) == {"linux", "darwin", "win32"}

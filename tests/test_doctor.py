@@ -19,7 +19,7 @@ from vdm_mitsuba.doctor import Finding, diffusion_model, disk_finding
 ITEMS = ["LLVM (Dr.Jit's llvm backend)", "Mitsuba llvm_ad_rgb (--device cpu)", "Mitsuba cuda_ad_rgb (--device cuda)",
          "diffusion model (generate)", "CLIP model (eval)", "Blender (blender-library, the extension)",
          "Ray (batch --ray)", "Chromium (the studio's browser tests)", "disk (Hugging Face cache)",
-         "meshes (pick, fit's bakes, stamp, previews)"]
+         "meshes (pick, fit's bakes, stamp, previews)", "extras (text guidance, studio, Ray)"]
 
 
 def doctor(tmp_path: Path, *flags, **env) -> subprocess.CompletedProcess:
@@ -56,7 +56,8 @@ def test_doctor_tells_the_truth_here(tmp_path):
     cuda = found[ITEMS[2]]
     assert not cuda["ok"] and not torch.cuda.is_available()
     assert cuda["status"] == "no CUDA device is available here"  # the words a run with --device cuda refuses with
-    assert cuda["fix"].startswith("torch here is a CPU-only build" if torch.version.cuda is None else "an NVIDIA GPU")
+    assert cuda["fix"].startswith(f"torch {torch.__version__} here is a CPU-only build: PyPI's torch for Linux is the "
+                                  "CUDA build" if torch.version.cuda is None else "an NVIDIA GPU")
     assert found[ITEMS[3]] == {"item": ITEMS[3], "ok": False,
                                "status": f"{DEFAULT_MODEL} not in the Hugging Face cache ({tmp_path}/hf/hub)",
                                "fix": "the first generate with network fetches it (5.2 GB, checked by SHA256); "
@@ -78,6 +79,8 @@ def test_doctor_tells_the_truth_here(tmp_path):
                                "status": f"PyVista {importlib.metadata.version('pyvista')}, libigl "
                                          f"{importlib.metadata.version('libigl')}, SciPy "
                                          f"{importlib.metadata.version('scipy')}"}
+    assert found[ITEMS[10]] == {"item": ITEMS[10], "ok": True, "fix": "",
+                                "status": "[text] installed, [studio] installed, [ray] installed"}
 
 
 def test_doctor_table(tmp_path):
@@ -98,7 +101,7 @@ def test_doctor_with_each_item_missing(tmp_path):
     blender = tmp_path / "no" / "python"
     found = rows(doctor(tmp_path, "--json", DRJIT_LIBLLVM_PATH="/no/libLLVM-19.so", VDM_BLENDER_PYTHON=str(blender),
                         PATH=str(Path(sys.executable).parent), PYTHONPATH=shadowing(tmp_path / "shadow")))
-    assert not any(row["ok"] for item, row in found.items() if item != ITEMS[8])
+    assert not any(row["ok"] for item, row in found.items() if item not in (ITEMS[8], ITEMS[10]))
     assert found[ITEMS[0]]["status"] == "DRJIT_LIBLLVM_PATH=/no/libLLVM-19.so: expected an existing libLLVM 16 or newer"
     assert found[ITEMS[1]]["status"] == "not usable without a libLLVM 16+"
     assert found[ITEMS[4]]["status"] == "openai/clip-vit-base-patch32 not in the Hugging Face cache"

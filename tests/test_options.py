@@ -19,7 +19,7 @@ def doors(tmp_path, command: str, keyword: str) -> dict:
     action = next(a for a in sub._actions if a.dest == keyword)
     with gr.Blocks():
         field = settings_form(StudioService(tmp_path / "studio"), command)[keyword]
-    addon = {o["keyword"]: o for o in built(tmp_path / "vdm-mitsuba")["options"]}.get(keyword)
+    addon = {o["keyword"]: o for o in built()["options"]}.get(keyword)
     return {"action": action, "field": field, "addon": addon}
 
 
@@ -59,4 +59,4 @@ def test_folder_options_carry_their_flags(tmp_path):
         flags = {flag for action in sub._actions for flag in action.option_strings}
         assert {option.flag for option in FOLDER_OPTIONS.values()} <= flags
         assert {option.flag for option in run_options(command)} <= flags
-    assert built(tmp_path / "vdm-mitsuba")["snapshot_every"]["flag"] == FOLDER_OPTIONS["snapshot_every"].flag
+    assert built()["snapshot_every"]["flag"] == FOLDER_OPTIONS["snapshot_every"].flag

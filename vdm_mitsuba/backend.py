@@ -15,19 +15,49 @@ from .wording import Words, hint, named
 MIN_LLVM = 16
 VARIANTS = {"cpu": "llvm_ad_rgb", "cuda": "cuda_ad_rgb"}
 DEVICES = tuple(VARIANTS)  # the devices a run, eval and the studio take: one list for every door
-_LLVM_GLOBS = ["/usr/lib/*-linux-gnu/libLLVM*.so*", "/usr/lib/llvm-*/lib/libLLVM*.so*", "/usr/lib64/libLLVM*.so*"]
+# Where each system keeps libLLVM (SPEC section 8): Debian's and Fedora's packages; Homebrew's
+# formulas on macOS (Apple Silicon, then Intel; a versioned one, llvm@18, in its own folder); the
+# LLVM installer's bin folder on Windows (also found on PATH, as Dr.Jit's DLL search finds it).
+LLVM_GLOBS = {
+    "linux": ["/usr/lib/*-linux-gnu/libLLVM*.so*", "/usr/lib/llvm-*/lib/libLLVM*.so*", "/usr/lib64/libLLVM*.so*"],
+    "darwin": ["/opt/homebrew/Cellar/llvm*/*/lib/libLLVM.dylib", "/usr/local/Cellar/llvm*/*/lib/libLLVM.dylib"],
+    "win32": ["C:/Program Files/LLVM/bin/LLVM-C.dll"],
+}
+# What to install where none is found, by system.
+LLVM_FIX = {
+    "linux": "Debian: apt-get install libllvm19, or run scripts/setup.sh",
+    "darwin": "brew install llvm",
+    "win32": "the LLVM installer from llvm.org, 16 or newer, with 'Add LLVM to the system PATH'",
+}
 
 
 def llvm_version(path: str) -> int | None:
-    """Major version read from a libLLVM file name (libLLVM-19.so, libLLVM.so.19.1), or None."""
+    """Major version read from a libLLVM path (libLLVM-19.so, libLLVM.so.19.1, Homebrew's
+    Cellar/llvm/19.1.7/lib/libLLVM.dylib or Cellar/llvm@18/...), or None (Windows' LLVM-C.dll)."""
     m = re.search(r"libLLVM(?:-(\d+)|\.so\.(\d+))", os.path.basename(path))
+    if m:
+        return int(m.group(1) or m.group(2))
+    m = re.search(r"Cellar/llvm(?:@(\d+))?/(\d+)\.", path.replace("\\", "/"))
     return int(m.group(1) or m.group(2)) if m else None
 
 
+def system_libllvms() -> list[str]:
+    """This system's libLLVM files (LLVM_GLOBS; on Windows also an LLVM-C.dll on PATH)."""
+    system = sys.platform if sys.platform in LLVM_GLOBS else "linux"
+    found = {p for g in LLVM_GLOBS[system] for p in glob.glob(g)}
+    if system == "win32":
+        found |= {str(path) for folder in os.environ.get("PATH", "").split(os.pathsep) if folder
+                  for path in [os.path.join(folder, "LLVM-C.dll")] if os.path.isfile(path)}
+    return sorted(found)
+
+
 def find_libllvm(candidates: list[str] | None = None) -> str | None:
-    """The newest libLLVM >= MIN_LLVM among ``candidates`` (default: the system's), or None."""
+    """The newest libLLVM >= MIN_LLVM among ``candidates`` (default: the system's), or None; on
+    Windows an LLVM-C.dll, whose name carries no version, counts (Dr.Jit checks it as it loads)."""
     if candidates is None:
-        candidates = sorted({p for g in _LLVM_GLOBS for p in glob.glob(g)})
+        candidates = system_libllvms()
+        if sys.platform == "win32" and candidates:
+            return candidates[0]
     usable = [(llvm_version(p), p) for p in candidates if (llvm_version(p) or 0) >= MIN_LLVM]
     return max(usable)[1] if usable else None
 
@@ -44,10 +74,10 @@ def configure_llvm() -> str:
         return given
     found = find_libllvm()
     if found is None:
+        fix = LLVM_FIX.get(sys.platform, LLVM_FIX["linux"])
         raise InputError(
             f"no libLLVM {MIN_LLVM}+ found for Dr.Jit's llvm backend (LLVM 15 crashes it); "
-            "install one (Debian: apt-get install libllvm19, or run scripts/setup.sh) "
-            "or point DRJIT_LIBLLVM_PATH at it")
+            f"install one ({fix}) or point DRJIT_LIBLLVM_PATH at it")
     os.environ["DRJIT_LIBLLVM_PATH"] = found
     return found
 

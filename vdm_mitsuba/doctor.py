@@ -6,6 +6,7 @@ finding, never as a crash of the whole report.
 """
 import shutil
 import subprocess
+import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -25,14 +26,34 @@ class Finding:
     fix: str = ""
 
 
+# Each system's fix for a missing libLLVM and for torch without a GPU build (SPEC section 8).
+LLVM_FIXES = {
+    "linux": f"{SETUP} (installs libllvm19) or point DRJIT_LIBLLVM_PATH at a libLLVM 16+",
+    "darwin": "brew install llvm (Dr.Jit finds Homebrew's Cellar/llvm/*/lib/libLLVM.dylib; a versioned formula such "
+              "as llvm@18 needs DRJIT_LIBLLVM_PATH=$(brew --prefix llvm@18)/lib/libLLVM.dylib)",
+    "win32": "the LLVM installer from llvm.org (16+) with 'Add LLVM to the system PATH' (Dr.Jit loads LLVM-C.dll "
+             "from PATH), or DRJIT_LIBLLVM_PATH=C:\\Program Files\\LLVM\\bin\\LLVM-C.dll; --device cuda needs none",
+}
+TORCH_FIXES = {
+    "linux": "PyPI's torch for Linux is the CUDA build: pip install --force-reinstall torch (an NVIDIA driver 535+)",
+    "darwin": "no CUDA on macOS: --device cpu (Apple Silicon: PyPI's arm64 torch; Intel Macs stop at torch 2.2.2, "
+              "older than this package needs)",
+    "win32": "PyPI's torch for Windows is CPU-only: pip install torch --index-url "
+             "https://download.pytorch.org/whl/cu128 (an NVIDIA driver 535+)",
+}
+
+
+def system_fix(fixes: dict) -> str:
+    return fixes.get(sys.platform, fixes["linux"])
+
+
 def llvm(item: str) -> Finding:
     from .backend import configure_llvm
 
     try:
         path = configure_llvm()
     except InputError as error:
-        return Finding(item, False, str(error), f"{SETUP} (installs libllvm19) or point DRJIT_LIBLLVM_PATH at "
-                                                 "a libLLVM 16+")
+        return Finding(item, False, str(error), system_fix(LLVM_FIXES))
     import drjit as dr
 
     if not dr.has_backend(dr.JitBackend.LLVM):
@@ -67,9 +88,8 @@ def mitsuba_cuda(item: str) -> Finding:
 
     problem = cuda_problem()
     if problem is not None:
-        fix = ("torch here is a CPU-only build: on a machine with an NVIDIA GPU and driver, a CUDA build of torch "
-               "(PyPI's Linux wheel)" if torch.version.cuda is None else
-               "an NVIDIA GPU with an up-to-date driver (libcuda.so)")
+        fix = (f"torch {torch.__version__} here is a CPU-only build: {system_fix(TORCH_FIXES)}"
+               if torch.version.cuda is None else "an NVIDIA GPU with an up-to-date driver (535+)")
         return Finding(item, False, problem, f"{fix}; --device cpu works without")
     import mitsuba as mi
 
@@ -141,11 +161,21 @@ def blender(item: str) -> Finding:
     return Finding(item, True, f"Blender {done.stdout.split()[-1]} ({python})")
 
 
+def extras(item: str) -> Finding:
+    """The extras installed (vdm_mitsuba.extras): the text guidance, the studio, Ray."""
+    from .extras import EXTRAS, missing_modules
+
+    missing = {extra: missing_modules(extra) for extra in EXTRAS}
+    absent = [extra for extra, modules in missing.items() if modules]
+    status = ", ".join(f"[{extra}] {'missing' if missing[extra] else 'installed'}" for extra in EXTRAS)
+    return Finding(item, not absent, status, f'pip install "vdm-mitsuba[{",".join(absent)}]"' if absent else "")
+
+
 def ray(item: str) -> Finding:
     try:
         import ray as module
     except ImportError as error:
-        return Finding(item, False, f"cannot import ray: {error}", '.venv/bin/python -m pip install -e ".[ray]"')
+        return Finding(item, False, f"cannot import ray: {error}", 'pip install "vdm-mitsuba[ray]"')
     return Finding(item, True, f"Ray {module.__version__}")
 
 
@@ -188,6 +218,7 @@ CHECKS = (
     ("Chromium (the studio's browser tests)", chromium),
     ("disk (Hugging Face cache)", disk),
     ("meshes (pick, fit's bakes, stamp, previews)", meshes),
+    ("extras (text guidance, studio, Ray)", extras),
 )
 
 

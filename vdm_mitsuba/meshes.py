@@ -27,6 +27,8 @@ def split_quads(vertices: np.ndarray, corners: np.ndarray, sizes: np.ndarray) ->
     and (T,) int64 the polygon each came from: a quad split along its shorter diagonal, corners 1
     to 3 on a tie, as VTK's vtkQuad::Triangulate does (pyvista's ``triangulate``), so a PLY reads to
     the same triangles with or without VTK."""
+    if not len(sizes):
+        return np.zeros((0, 3), np.int64), np.zeros(0, np.int64)
     quad = sizes == 4
     start = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
     c0, c1, c2, c3 = corners[start], corners[start + 1], corners[start + 2], corners[start + np.where(quad, 3, 2)]

@@ -9,12 +9,19 @@ Headless machines: VTK 9.7's wheel tries X first; with no display we ask it for 
 which renders through Mesa's llvmpipe (Debian's libegl1, libegl-mesa0 and libgl1-mesa-dri,
 installed by scripts/setup.sh).
 """
+import importlib.util
 import os
 
 import numpy as np
 
 from .errors import InputError
 from .exchange.atomic import atomic_path
+
+
+def can_render() -> bool:
+    """Whether VTK is here to render previews: the Blender extension carries none (its runs write
+    their brushes and TOMLs, and Blender draws its own thumbnails)."""
+    return importlib.util.find_spec("pyvista") is not None
 
 
 def check_counts(**counts) -> None:

@@ -4,16 +4,18 @@ Runs under the Python that has ``bpy`` (.venv-blender), with BLENDER_USER_RESOUR
 temporary folder by the test. It installs the extension zip with Blender's own installer, then
 uses the add-on as a script would: each operator with ``wait=True``, the background path driven
 by calling the add-on's timer function (the bpy module runs no event loop, SPEC section 6).
-SPEC names ``zip``, ``out`` (a folder), ``model`` (the tiny model), ``plane`` (``vertices`` /
-``faces`` .npy and ``dabs``), ``imports`` (EXRs), ``changed`` (an EXR copied over the first import
-before it is imported again), ``missing`` (an executable that does not exist) and ``flagged`` (a
-broken EXR in a folder named like flags).
+SPEC names ``zip``, ``out`` (a folder), ``model`` (the tiny model), ``guidance`` (the text
+guidance's vdm-mitsuba, set in the add-on's Preferences), ``ear`` (scenes/ear.ply), ``plane``
+(``vertices`` / ``faces`` .npy and ``dabs``), ``imports`` (EXRs), ``changed`` (an EXR copied over
+the first import before it is imported again), ``missing`` (a guidance that does not exist) and
+``flagged`` (a broken EXR in a folder named like flags).
 It writes one JSON report to OUT/report.json, and ends as Blender quits; run again with
 ``--restarted`` it is the next Blender session on the same folders, and writes OUT/restarted.json.
 """
 import importlib
 import json
 import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -145,8 +147,9 @@ def main(spec_path):
                                                                         enable_on_install=True))
     operators, weights = (importlib.import_module(f"{ADDON}.{name}") for name in ("operators", "weights"))
     preferences = bpy.context.preferences.addons[ADDON].preferences
-    report["executable"] = preferences.executable
+    report["guidance"] = preferences.guidance
     report["panel"] = hasattr(bpy.types, "VDM_MITSUBA_PT_panel")
+    report["python"] = python_of_runs(out)
     ops = bpy.ops.vdm_mitsuba
     rna = ops.brush_from_text.get_rna_type().properties  # Brush from Text's fields as Blender made them
     report["text_fields"] = {p.identifier: {"name": p.name, "default": p.default,
@@ -156,6 +159,9 @@ def main(spec_path):
 
     # 1. bad input: one line each, no brush, no run folder left
     bad = report["bad"] = {}
+    report["panel_unset"] = draw_panel()  # how to get the text guidance, before there is one
+    bad["no guidance"] = attempt(ops.brush_from_text, prompt="A horn", model=spec["model"], wait=True, **TINY)
+    preferences.guidance = spec["guidance"]
     bad["no object"] = attempt(ops.brush_from_sculpt, wait=True)
     bpy.ops.object.empty_add()
     bad["not a mesh"] = attempt(ops.brush_from_text, prompt="A horn", init_from_sculpt=True, wait=True)
@@ -165,9 +171,9 @@ def main(spec_path):
     bpy.context.view_layer.objects.active = bpy.data.objects["points"]
     bad["refused by fit"] = attempt(ops.brush_from_sculpt, resolution=128, wait=True)
     grid("Sculpt", 64)
-    preferences.executable = spec["missing"]
-    bad["missing executable"] = attempt(ops.brush_from_sculpt, resolution=128, wait=True)
-    preferences.executable = report["executable"]
+    preferences.guidance = spec["missing"]
+    bad["missing guidance"] = attempt(ops.brush_from_text, prompt="A horn", model=spec["model"], wait=True, **TINY)
+    preferences.guidance = spec["guidance"]
     bad["prompt syntax"] = attempt(ops.brush_from_text, prompt="A (horn", model=spec["model"], wait=True, **TINY)
     for case, field in (("setting", {"cfg_scale": 0.0}), ("hint", {"device": "cuda"})):  # refused by generate
         bad[case] = attempt(ops.brush_from_text, prompt="A horn", model=spec["model"], wait=True, **TINY, **field)
@@ -261,6 +267,12 @@ def main(spec_path):
     arrays["import_again"] = again["brush"].pop("pixels")
     again["named"] = sorted(b.name for b in bpy.data.brushes if b.library is None and b.name.startswith("bump"))
 
+    # 8b. the ear sculpt (scenes/ear.ply, brush space) imported with Blender's PLY importer, brushed
+    bpy.ops.object.mode_set(mode="OBJECT")
+    bpy.ops.wm.ply_import(filepath=spec["ear"])
+    report["ear"] = attempt(ops.brush_from_sculpt, resolution=128, wait=True)
+    report["ear"]["source"] = bpy.data.brushes["ear"]["vdm_mitsuba_source"]
+
     # 9. the background path: driven to its end; and cancelled part-way (through its stop file),
     # resumed, and still running when Blender quits
     long = dict(TINY, iterations=60, snapshot_every=5)  # long enough that the driver sees it at iteration 6 and 11
@@ -310,6 +322,22 @@ def main(spec_path):
     bpy.utils._on_exit()  # what Blender calls as it quits (WM_exit_ex; the bpy module does not): add-ons unregister
 
 
+def python_of_runs(out: Path) -> dict:
+    """What the add-on's runs of fit, pick and export run on: the interpreter and environment of
+    its command line, asked which numpy, scipy, libigl, OpenEXR and vdm_mitsuba it imports; and
+    the numpy of this Blender."""
+    runs = importlib.import_module(ADDON + ".runs")
+    argv, env = runs.command_line(["fit"], "", out / "error.json")
+    probe = ("import json, numpy, scipy, igl, OpenEXR, PIL, vdm_mitsuba; print(json.dumps({m.__name__: "
+             "[getattr(m, '__version__', ''), m.__file__] for m in (numpy, scipy, igl, OpenEXR, PIL, vdm_mitsuba)}))")
+    done = subprocess.run([*argv[:2], "-c", probe], env=env, capture_output=True, text=True, cwd=out)
+    import numpy
+
+    return {"argv": argv[:4], "sys_executable": sys.executable, "modules": json.loads(done.stdout or "{}"),
+            "stderr": done.stderr, "blender_numpy": [numpy.__version__, numpy.__file__],
+            "wheels": sorted(p.name for p in Path(runs.wheels_folder()).iterdir())}
+
+
 def restarted(spec_path):
     """A second Blender on the same user folder and runs folder: the runs of the first are listed
     again; the one running when it quit is resumed to its end, the stopped import cleared, the one
@@ -319,6 +347,7 @@ def restarted(spec_path):
     first = json.loads((out / "report.json").read_text())
     if ADDON not in bpy.context.preferences.addons:
         bpy.ops.preferences.addon_enable(module=ADDON)
+    bpy.context.preferences.addons[ADDON].preferences.guidance = spec["guidance"]  # unsaved preferences: set again
     operators = importlib.import_module(ADDON + ".operators")
     ops = bpy.ops.vdm_mitsuba
     runs = {run.folder.name: run for run in operators.known_runs()}

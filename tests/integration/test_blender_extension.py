@@ -1,13 +1,18 @@
-"""The Blender extension in real Blender 5.0.1 (.venv-blender): installed from the zip that
-``vdm-mitsuba blender-extension`` builds with Blender's own installer, enabled, and used as a
-script would (blender_extension_driver.py: one Blender process for every check, its user
-folder a temporary one, then a second on the same folders, as Blender started again).
+"""The Blender extension in real Blender 5.0.1 (.venv-blender): the linux-x64 zip that
+``vdm-mitsuba blender-extension`` builds (its wheels fetched from the package index once, into
+the user's cache) installed with Blender's own installer, enabled, and used as a script would
+(blender_extension_driver.py: one Blender process for every check, then a second on the same
+folders, as Blender started again). Blender runs bare: a fresh user folder and home, PATH the
+system's alone, none of this project's variables, its Python nothing but bpy and its own
+dependencies; the brushes from sculpts, selections and files run on the zip's wheels, and the
+text guidance is this checkout (a two-line vdm-mitsuba script set in the add-on's Preferences).
 Skipped without Blender, failed instead under VDM_REQUIRE_BLENDER=1."""
 import json
 import os
 import re
 import shutil
 import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -15,7 +20,7 @@ import numpy as np
 import pytest
 from test_blender import blender_python
 
-from vdm_mitsuba.blender.extension import SHARED, build_extension, built, default_executable, panel_options
+from vdm_mitsuba.blender.extension import PLATFORMS, SHARED, build_extension, built, panel_options
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.diffusion import DEFAULT_MODEL, NEGATIVE_PROMPT
 from vdm_mitsuba.errors import InputError
@@ -34,7 +39,12 @@ DABS = [Dab((0.1, -0.2, 0.0), 0.8, 1.0)]
 def extension(tmp_path_factory, tiny_model):
     python = blender_python()
     tmp = tmp_path_factory.mktemp("extension")
-    assert main(["blender-extension", "--out", str(tmp / "vdm-mitsuba.zip")]) == 0
+    assert main(["blender-extension", "--out", str(tmp), "--platform", "linux-x64"]) == 0
+    (zipped,) = tmp.glob("*.zip")
+    guidance = tmp / "guidance" / "vdm-mitsuba"  # the text guidance: this checkout, as an artist's environment
+    guidance.parent.mkdir()
+    guidance.write_text(f'#!/bin/sh\nPYTHONPATH="{ROOT}" exec "{sys.executable}" -m vdm_mitsuba.cli "$@"\n')
+    guidance.chmod(0o755)
     vertices, faces = builtin_mesh("plane")
     np.save(tmp / "plane_vertices.npy", vertices)
     np.save(tmp / "plane_faces.npy", faces)
@@ -46,14 +56,18 @@ def extension(tmp_path_factory, tiny_model):
     write_exr(imports / "horn.exr", spike_vdm(128)[..., [0, 2, 1]] * np.float32([-1, 1, 1]))  # the authors' axes
     (imports / "horn.toml").write_text('[guidance]\nprompt = "a spiral  horn"\n')
     write_exr(tmp / "bump_changed.exr", 0.5 * read_exr(imports / "bump.exr"))  # copied over bump.exr, imported again
-    spec = {"zip": str(tmp / "vdm-mitsuba.zip"), "out": str(tmp), "model": str(tiny_model), "library": str(library),
+    spec = {"zip": str(zipped), "out": str(tmp), "model": str(tiny_model), "library": str(library),
+            "guidance": str(guidance), "ear": str(ROOT / "scenes" / "ear.ply"),
             "imports": [str(imports / "bump.exr"), str(imports / "horn.exr")], "changed": str(tmp / "bump_changed.exr"),
             "missing": str(tmp / "nowhere" / "vdm-mitsuba"), "flagged": str(flagged / "bad.exr"),
             "plane": {"vertices": str(tmp / "plane_vertices.npy"), "faces": str(tmp / "plane_faces.npy"),
                       "dabs": [{"location": d.location, "radius": d.radius, "strength": d.strength} for d in DABS]}}
     (tmp / "spec.json").write_text(json.dumps(spec))
-    # one thread: the tiny model's runs are quicker, and the same in every process (SPEC section 6)
-    env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp / "blender"), OMP_NUM_THREADS="1")
+    # bare: no venv on PATH, no variable of this project; one thread: the tiny model's runs are
+    # quicker, and the same in every process (SPEC section 6)
+    (tmp / "home").mkdir()
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp / "home"), "LANG": "C.UTF-8",
+           "BLENDER_USER_RESOURCES": str(tmp / "blender"), "OMP_NUM_THREADS": "1"}
     for session in ([], ["--restarted"]):  # the second: Blender started again on the same folders
         done = subprocess.run([python, str(DRIVER), str(tmp / "spec.json"), *session], env=env, capture_output=True,
                               text=True, timeout=900)
@@ -64,24 +78,93 @@ def extension(tmp_path_factory, tiny_model):
                 "imported": {"horn": imports / "horn.exr", "bump": ROOT / "scenes" / "leaning_bump.exr"}}
 
 
-def test_zip_holds_the_add_on_and_what_it_shares_with_the_package(tmp_path):
+def validator() -> Path | None:
+    """Blender's own extension validator (bl_pkg's blender_ext.py, in the bpy wheel of .venv-blender)."""
+    found = sorted(ROOT.glob(".venv-blender/lib/python3.*/site-packages/bpy/*/scripts/addons_core/bl_pkg/cli/"
+                             "blender_ext.py"))
+    return found[-1] if found else None
+
+
+def check_zip(path: Path, platform: str) -> int:
+    """One platform's zip as extensions.blender.org takes it: Blender's validator passes it; its
+    manifest names that one platform and lists every wheel it holds, each with tags of that
+    platform (or none) for Python 3.11 and 3.13, this package's own among them and numpy not; it
+    names no path of the machine that built it; at most 150 MB. Its size."""
+    python = ROOT / ".venv-blender" / "bin" / "python"
+    if validator() is None:
+        if os.environ.get("VDM_REQUIRE_BLENDER") == "1":
+            pytest.fail("no .venv-blender with Blender's blender_ext.py (run: bash scripts/setup_blender.sh)")
+        pytest.skip("no .venv-blender with Blender's blender_ext.py (run: bash scripts/setup_blender.sh)")
+    done = subprocess.run([str(python), str(validator()), "validate", str(path)], capture_output=True, text=True)
+    assert done.returncode == 0 and "Success" in done.stdout, done.stdout + done.stderr
+    with zipfile.ZipFile(path) as archive:
+        import tomllib
+
+        manifest = tomllib.loads(archive.read("blender_manifest.toml").decode())
+        held = sorted(name for name in archive.namelist() if name.startswith("wheels/"))
+        assert manifest["platforms"] == [platform]
+        assert sorted(w.removeprefix("./") for w in manifest["wheels"]) == held
+        tags = {name.split("/")[-1].removesuffix(".whl").split("-")[-1] for name in held}
+        wanted = {"windows-x64": ("win_amd64",), "macos-arm64": ("macosx_", "arm64"),
+                  "macos-x64": ("macosx_", "x86_64"), "linux-x64": ("manylinux", "x86_64")}[platform]
+        assert all(tag == "any" or (tag.startswith(wanted[0]) and tag.endswith(wanted[-1])) for tag in tags), tags
+        names = {name.split("/")[-1].split("-")[0].lower() for name in held}
+        assert names == {"vdm_mitsuba", "scipy", "openexr", "libigl", "pillow", "tqdm", "tomli_w"}, names
+        pythons = {name.split("-")[-3] for name in held if not name.endswith("-none-any.whl")}
+        assert {"cp311", "cp313"} <= pythons | {"cp312"} and "cp311" in pythons, pythons  # libigl: cp312-abi3
+        here = [str(ROOT), sys.prefix, str(Path.home()), str(path.parent)]
+        for name in archive.namelist():
+            data = archive.read(name)
+            if name.endswith("vdm_mitsuba-0.1.0-py3-none-any.whl"):
+                import io
+
+                with zipfile.ZipFile(io.BytesIO(data)) as wheel:
+                    data = b"".join(wheel.read(n) for n in wheel.namelist())
+            elif name.endswith(".whl"):
+                continue  # the index's own wheels, unmodified
+            for place in here:
+                assert place.encode() not in data, (name, place)
+    size = path.stat().st_size
+    assert size <= 150 * 2 ** 20, size
+    return size
+
+
+@pytest.fixture(scope="module")
+def linux_zip(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("zips")
+    assert main(["blender-extension", "--out", str(tmp), "--platform", "linux-x64"]) == 0
+    (path,) = tmp.glob("*.zip")
+    return path
+
+
+def test_zip_holds_the_add_on_and_what_it_shares_with_the_package(linux_zip):
     """The brush settings, names and sizes and the errors' wording are the package's own modules;
     options, limits, the snapshot interval and the run folder's file names its tables'."""
-    assert main(["blender-extension", "--out", str(tmp_path / "x.zip")]) == 0
-    with zipfile.ZipFile(tmp_path / "x.zip") as archive:
+    assert linux_zip.name == "vdm_mitsuba-0.1.0-linux_x64.zip"
+    print(f"{linux_zip.name}: {check_zip(linux_zip, 'linux-x64') / 2 ** 20:.1f} MB")
+    with zipfile.ZipFile(linux_zip) as archive:
         manifest = archive.read("blender_manifest.toml").decode()
         for module, name in SHARED.items():
             assert archive.read(name) == Path(module.__file__).read_bytes(), name
         assert set(SHARED.values()) == {"blender_assets.py", "naming.py", "wording.py"}
         described = json.loads(archive.read("built.json"))
-        assert described == built(default_executable()) and described["options"] == panel_options()
-        assert described["executable"] == str(default_executable())
+        assert described == built() and described["options"] == panel_options()
         assert (described["fit_resolution"]["min"], described["fit_resolution"]["max"]) == (8, None)
         assert described["snapshot_every"]["default"] == 500
         assert described["run_files"] == {"status": ".status.json", "stop": ".stop"}
+        assert described["text_commands"] == ["generate", "prompt-weights"]
         assert "__init__.py" in archive.namelist()
     assert 'type = "add-on"' in manifest and 'blender_version_min = "4.3.0"' in manifest
     assert 'license = ["SPDX:GPL-3.0-or-later"]' in manifest
+
+
+@pytest.mark.slow
+def test_a_zip_for_every_platform(tmp_path):
+    """All four zips, their wheels fetched for each platform's tags (a minute the first time)."""
+    assert main(["blender-extension", "--out", str(tmp_path), "--platform", "all"]) == 0
+    for platform in PLATFORMS:
+        path = tmp_path / f"vdm_mitsuba-0.1.0-{platform.replace('-', '_')}.zip"
+        print(f"{path.name}: {check_zip(path, platform) / 2 ** 20:.1f} MB")
 
 
 def test_the_add_on_imports_only_bpy_numpy_and_the_standard_library():
@@ -101,8 +184,57 @@ def test_the_add_on_imports_only_bpy_numpy_and_the_standard_library():
 def test_installed_with_blenders_installer(extension):
     report = extension["report"]
     assert report["install"] == ["FINISHED"] and report["panel"]
-    assert report["executable"] == str(default_executable())
+    assert report["guidance"] == ""  # none until the artist sets one
     assert report["runs_folder"].startswith(str(extension["tmp"] / "blender"))  # not the user's configuration
+
+
+def test_runs_are_blenders_own_python_on_the_zips_wheels_with_blenders_numpy(extension):
+    """fit, pick and export run as Blender's Python (sys.executable) -P -m vdm_mitsuba.cli, importing
+    the package, scipy, libigl, OpenEXR and pillow from the wheels Blender installed out of the zip
+    and numpy from Blender's own Python (1.26 in bpy 5.0.1): the extension carries none."""
+    python, tmp = extension["report"]["python"], extension["tmp"]
+    blender = Path(blender_python())
+    assert python["argv"] == [python["sys_executable"], "-P", "-m", "vdm_mitsuba.cli"], python
+    assert Path(python["sys_executable"]).parent == blender.parent, python
+    modules = python["modules"]
+    assert modules, python["stderr"]
+    assert modules["numpy"] == python["blender_numpy"] and modules["numpy"][0].startswith("1.26."), modules["numpy"]
+    assert Path(modules["numpy"][1]).is_relative_to(blender.parents[1]), modules["numpy"]  # .venv-blender's
+    wheels = tmp / "blender" / "extensions" / ".local"
+    for name in ("scipy", "igl", "OpenEXR", "PIL", "vdm_mitsuba"):
+        assert Path(modules[name][1]).is_relative_to(wheels), (name, modules[name])
+    assert "numpy" not in python["wheels"] and "vdm_mitsuba" in python["wheels"], python["wheels"]
+
+
+def test_brush_from_sculpt_makes_the_ear_brush(extension):
+    """scenes/ear.ply, imported by Blender's PLY importer, through Brush from Sculpt on the zip's
+    wheels: the brush's surface lies on the ear's (pyvista's closest points, not fit's measure)."""
+    import pyvista as pv
+
+    from vdm_mitsuba.grid import vdm_to_vertices
+
+    ear = extension["report"]["ear"]
+    assert ear["result"] == ["FINISHED"] and ear["new_brushes"] == ["ear"], ear
+    vdm = read_exr(ear["source"])
+    assert vdm.shape == (128, 128, 3)
+    points = vdm_to_vertices(vdm).reshape(-1, 3)
+    displaced = np.linalg.norm(vdm.reshape(-1, 3), axis=1) > 1e-4
+    vertices, faces = read_mesh_file(ROOT / "scenes" / "ear.ply")[:2]
+    surface = pv.PolyData(vertices.astype(np.float64), np.hstack([np.full((len(faces), 1), 3), faces]).astype(np.int64))
+    _, closest = surface.find_closest_cell(points[displaced].astype(np.float64), return_closest_point=True)
+    distance = np.linalg.norm(closest - points[displaced], axis=1)
+    print(f"ear brush from Blender: {displaced.sum()} displaced pixels, distance to the ear mean "
+          f"{distance.mean():.2e}, max {distance.max():.2e} radii")
+    assert displaced.sum() > 1000
+    assert distance.mean() < 0.002 and distance.max() < 0.02
+
+
+def test_the_panel_says_how_to_get_the_text_guidance(extension):
+    """Before a guidance environment is set: its steps on the panel, this system's line among them."""
+    drawn = [d[1] for d in extension["report"]["panel_unset"] if d[0] == "label"]
+    assert "Brush from Text needs the text guidance, which the extension does not carry:" in drawn
+    assert 'a Python 3.11+ environment of its own with: pip install "vdm-mitsuba[text]"' in drawn
+    assert any(line.startswith("Linux: torch's CUDA build and an NVIDIA driver 535+") for line in drawn), drawn
 
 
 # What the add-on reports, whole: the CLI's errors worded with the operator's own fields' labels.
@@ -110,8 +242,10 @@ BAD = {
     "no object": "Brush from sculpt: no active object: select the sculpted mesh",
     "not a mesh": "Brush from text: 'Empty' is not a mesh (its type is EMPTY): select the sculpted mesh",
     "refused by fit": "Brush from Sculpt: sculpt.ply: expected a mesh with triangles, found 3 vertices and 0 faces",
-    "missing executable": "could not start (No such file or directory): set its path in Preferences > Add-ons > "
-                          "vdm-mitsuba (your checkout's .venv/bin/vdm-mitsuba)",
+    "no guidance": "Brush from Text needs the text guidance: an environment with vdm-mitsuba[text], its vdm-mitsuba "
+                   "set in Preferences > Add-ons > vdm-mitsuba > Text Guidance (docs/install.md)",
+    "missing guidance": "could not start (No such file or directory): set the vdm-mitsuba of an environment with "
+                        "vdm-mitsuba[text] in Preferences > Add-ons > vdm-mitsuba > Text Guidance",
     "prompt syntax": "Brush from Text: Prompt 'A (horn': unbalanced parentheses, a '(' without its ')'; "
                      "weighting syntax is word+, word++, word-, (some words)1.3",
     "setting": "Brush from Text: Guidance scale (CFG) = 0.0: expected a number in (0, 1000]",
@@ -137,7 +271,7 @@ def test_bad_input_is_one_line_and_leaves_nothing(extension, case):
     outcome = extension["report"]["bad"][case]
     error = outcome["error"]
     assert error.startswith("Error: ") and BAD[case] in error and "\n" not in error, error
-    if case not in ("missing executable",):
+    if case not in ("missing guidance",):
         assert error == f"Error: {BAD[case]}"
     assert outcome["new_brushes"] == [] and outcome["new_runs"] == []
 
@@ -295,8 +429,8 @@ def test_a_run_stopped_between_its_commands_is_cleared(extension):
     assert between["message"] == "stopped between its commands; Resume runs it again"
     assert again["cleared"]["result"] == ["FINISHED"] and again["cleared"]["gone"]
     # the run folders left: one per brush made (the twice-brushed sculpt's two and the re-import, the
-    # selection's two included), none for checks, failures or the cleared run
-    assert len(extension["report"]["runs"]) == 12 and len(again["runs"]) == 11
+    # selection's two and the ear included), none for checks, failures or the cleared run
+    assert len(extension["report"]["runs"]) == 13 and len(again["runs"]) == 12
 
 
 def test_a_run_its_blender_never_saw_end_is_finished_by_the_next(extension):
@@ -335,17 +469,16 @@ def test_prompt_weights_and_extension_bad_input(tmp_path, capsys):
         {"text": "A", "weight": 1.0}, {"text": "horn", "weight": 1.1 ** 2}, {"text": "of a deer", "weight": 1.0}]
     cases = [(["prompt-weights", "A horn+", "--guidance", "sds"],
               "prompt 'A horn+': weighting syntax (word+, (words)1.3) needs --guidance se-sds, sds takes plain text"),
-             (["blender-extension", "--out", str(tmp_path / "x.tar")],
-              "x.tar: expected an extension file name ending in .zip"),
-             (["blender-extension", "--out", str(tmp_path / "x.zip"), "--executable", str(tmp_path / "none")],
-              f"--executable {tmp_path / 'none'}: no such file")]
+             (["blender-extension", "--out", str(tmp_path / "x.zip")],
+              f"--out {tmp_path / 'x.zip'}: expected a folder (one zip per platform goes into it)")]
     for argv, message in cases:
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1, err
     with pytest.raises(InputError) as raised:  # from Python, named by its keyword
-        build_extension(tmp_path / "x.zip", tmp_path / "none")
-    assert (str(raised.value), raised.value.keyword) == (f"executable {tmp_path / 'none'}: no such file", "executable")
+        build_extension(tmp_path, "linux-arm64")
+    assert (str(raised.value), raised.value.keyword) == (
+        "platform = 'linux-arm64': expected one of windows-x64, macos-arm64, macos-x64, linux-x64 or all", "platform")
     assert list(tmp_path.iterdir()) == []
 
 

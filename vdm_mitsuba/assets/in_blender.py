@@ -10,7 +10,8 @@ since bpy pins numpy<2), so it imports only bpy, numpy and the standard library:
   package's folder off sys.path). SPEC names ``library`` (an existing .blend to add to, or null),
   ``save`` (where to write the result) and ``brushes``: each a ``name``, ``source`` (the EXR the
   brush is made from, absolute), ``exr`` (the exported brush, packed into the file), ``preview``
-  (an .npy of (H, W, 3) floats in [0, 1], row 0 at the top), ``description`` and ``catalog_id``.
+  (an .npy of (H, W, 3) floats in [0, 1], row 0 at the top; null: Blender's own thumbnail),
+  ``description`` and ``catalog_id``.
   It prints one JSON line: the brushes added, those updated (made from the same source before)
   and all brush assets now in the file.
 
@@ -132,7 +133,8 @@ def write_library(bpy, spec):
         brush = make_brush_asset(bpy, names.get(k, entry["name"]), entry["exr"], entry["description"])
         brush[SOURCE] = entry["source"]
         brush.asset_data.catalog_id = entry["catalog_id"]
-        set_preview(brush, np.load(entry["preview"]))
+        if entry["preview"] is not None:
+            set_preview(brush, np.load(entry["preview"]))
         (updated if k in names else added).append(brush.name)
     bpy.ops.object.mode_set(mode="OBJECT")
     mesh = obj.data

@@ -180,7 +180,9 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
     """
     from ..config import brush_prompt
     from ..exchange.export import export_brush
-    from ..preview import shaded_renders
+    from ..preview import can_render, shaded_renders
+
+    thumbnails = can_render()  # else (the Blender extension's runs) Blender's own thumbnails
 
     out = check_output_path(out)
     if out.suffix != ".blend":
@@ -205,18 +207,21 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
         entries = []
         for k, (exr, prompt, name) in enumerate(zip(brushes, prompts, names, strict=True)):
             vdm = read_exr(exported[k])
-            np.save(work / f"{k}_preview.npy", shaded_renders(vdm, 1, PREVIEW_SIZE)[0])
+            if thumbnails:
+                np.save(work / f"{k}_preview.npy", shaded_renders(vdm, 1, PREVIEW_SIZE)[0])
             path = catalog or default_catalog(vdm)
             entries.append({"name": name, "source": str(sources[k]), "exr": str(exported[k]),
-                            "preview": str(work / f"{k}_preview.npy"),
+                            "preview": str(work / f"{k}_preview.npy") if thumbnails else None,
                             "catalog_id": catalogs.setdefault(path, str(uuid.uuid5(_CATALOG_NAMESPACE, path))),
                             "description": (f"Text2VDM brush for {prompt!r}. " if prompt else "VDM brush. ")
                             + f"Made by vdm-mitsuba from {Path(exr).name} ({vdm.shape[0]} px). Settings: {SETTINGS}."})
         with atomic_path(out) as tmp:
             spec = {"library": str(out) if out.is_file() else None, "save": str(tmp), "brushes": entries}
             (work / "spec.json").write_text(json.dumps(spec))
-            done = subprocess.run([python, "-P", assets.__file__, str(work / "spec.json")],
-                                  capture_output=True, text=True)
+            # a user folder of its own: a Blender started on the artist's would sync the wheels of the
+            # extensions it finds enabled there, and remove those of one not yet saved as enabled
+            done = subprocess.run([python, "-P", assets.__file__, str(work / "spec.json")], capture_output=True,
+                                  text=True, env=dict(os.environ, BLENDER_USER_RESOURCES=str(work / "blender")))
             printed = done.stdout.strip().splitlines()  # assets.py's report is its last line
             report = json.loads(printed[-1]) if done.returncode in (0, 2) and printed else {}
             if "error" in report:

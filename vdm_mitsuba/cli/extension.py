@@ -1,17 +1,23 @@
-"""The commands of the Blender extension: ``blender-extension`` builds it, ``prompt-weights``
-prints what the add-on's panel shows under the prompt (the add-on runs this CLI for all its work)."""
+"""The commands of the Blender extension: ``blender-extension`` builds its zips, ``prompt-weights``
+prints what the add-on's panel shows under the prompt (run in the text guidance's environment)."""
 import json
 from pathlib import Path
 
 
 def add_extension_commands(commands) -> None:
-    build = commands.add_parser("blender-extension", help="build the Blender 4.3+ extension (an add-on zip)",
-                                description="Install the zip in Blender: drag it into the window, or "
+    from ..blender.extension import PLATFORMS
+
+    build = commands.add_parser("blender-extension", help="build the Blender 4.3+ extension: a zip per platform, "
+                                "carrying its own wheels",
+                                description="Install a zip in Blender: drag it into the window, or "
                                             "Preferences > Get Extensions > Install from Disk. Its panel is in "
-                                            "3D View > Sidebar > VDM.")
-    build.add_argument("--out", required=True, type=Path, help="the extension, FILE.zip")
-    build.add_argument("--executable", type=Path,
-                       help="the vdm-mitsuba the add-on runs (default: this one; changeable in its preferences)")
+                                            "3D View > Sidebar > VDM. The wheels are fetched once with pip "
+                                            "download (the package index must be reachable).")
+    build.add_argument("--out", required=True, type=Path, help="the folder the zips go into")
+    build.add_argument("--platform", choices=[*PLATFORMS, "all"],
+                       help="the platform of the zip, or all (default: this machine's)")
+    build.add_argument("--wheels", type=Path, metavar="DIR",
+                       help="where the fetched wheels are kept between builds (default: the user's cache folder)")
     weights = commands.add_parser("prompt-weights", help="print a prompt's Compel weights as JSON, or its syntax error",
                                   description="The check generate makes of its prompt before any model is read.")
     weights.add_argument("prompt", help='e.g. "A horn++ of a deer"')
@@ -22,8 +28,10 @@ def add_extension_commands(commands) -> None:
 def run_blender_extension(args) -> int:
     from ..blender.extension import build_extension
 
-    out = build_extension(args.out, args.executable)
-    print(f"wrote {out}: in Blender drag it into the window, or Preferences > Get Extensions > Install from Disk")
+    for path in build_extension(args.out, args.platform, args.wheels):
+        print(f"wrote {path} ({path.stat().st_size / 2 ** 20:.0f} MB)")
+    print("in Blender: drag the zip for your platform into the window, or Preferences > Get Extensions > "
+          "Install from Disk")
     return 0
 
 

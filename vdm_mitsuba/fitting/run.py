@@ -78,15 +78,18 @@ PICK_PREVIEW = 128  # VDM pixels the preview renders at most: 12 views of a 512 
 
 
 def save_pick(brush: Brush, outputs: RunFolder) -> None:
-    """The brush, its TOML and its preview, then OUT.status.json ``done`` (a pick is one bake: it has
-    no iterations to follow); the preview rendered first, so a failure writes nothing."""
+    """The brush, its TOML and its preview (where VTK can render it: not in the Blender extension's
+    runs), then OUT.status.json ``done`` (a pick is one bake: it has no iterations to follow); the
+    preview rendered first, so a failure writes nothing."""
     from ..exchange.images import write_png
+    from ..preview import can_render
     from ..runs.folder import DONE
     from ..vdm import resample
 
-    sheet = Brush(resample(brush.vdm, min(brush.resolution, PICK_PREVIEW))).preview()
+    sheet = Brush(resample(brush.vdm, min(brush.resolution, PICK_PREVIEW))).preview() if can_render() else None
     brush.save(outputs.vdm, half=outputs.half)
-    write_png(outputs.preview, sheet)
+    if sheet is not None:
+        write_png(outputs.preview, sheet)
     distance = brush.info["distance"]
     outputs.write_status(DONE, 0, 0, f"distance of the baked brush to the region: mean {distance['mean']:.4g}, "
                                      f"max {distance['max']:.4g} radii")

@@ -4,6 +4,7 @@ and tests. Every failure is one line in Blender's report and leaves no brush and
 The runs of earlier sessions are found again in the runs folder (``known_runs``): Cancel,
 Resume and Clear act on them as on this session's."""
 import shutil
+import sys
 import time
 import tomllib
 from pathlib import Path
@@ -14,7 +15,7 @@ from bpy.props import BoolProperty, CollectionProperty, EnumProperty, StringProp
 from . import scene, selection, settings
 from .folders import labels, new_folder, preferences, runs_folder
 from .naming import brush_name, prompt_of, slug, tool_resolution
-from .runs import DONE, INTERRUPTED, RUNNING, Run, load_runs
+from .runs import BUILT, DONE, INTERRUPTED, RUNNING, NoGuidance, Run, load_runs
 from .scene import UserError
 
 RUNS = []  # every run of the runs folder, this session's and earlier ones, oldest first
@@ -29,7 +30,7 @@ def known_runs() -> list:
         RUNS[:] = load_runs(folder)
         LOADED[:] = [folder]
         for run in RUNS:  # one still going may have commands left to start
-            run.executable = bpy.path.abspath(preferences().executable)
+            run.guidance = guidance()
         if any(run.state == RUNNING for run in RUNS) and not bpy.app.timers.is_registered(poll_runs):
             bpy.app.timers.register(poll_runs, first_interval=0.5)
     return RUNS
@@ -56,12 +57,20 @@ def poll_runs():
 def start(operator, run: Run, resume: bool = False):
     """Starts ``run`` (or resumes it) in the background, or with ``operator.wait`` to its end; the
     operator's result."""
-    executable, runs = preferences().executable, known_runs()  # read before this run records itself
+    runs = known_runs()  # read before this run records itself
     try:
-        run.resume(bpy.path.abspath(executable)) if resume else run.start(bpy.path.abspath(executable))
+        run.resume(guidance()) if resume else run.start(guidance())
+    except NoGuidance:
+        operator.report({"ERROR"}, NO_GUIDANCE)
+        return {"CANCELLED"}
     except OSError as err:
-        operator.report({"ERROR"}, f"vdm-mitsuba executable {executable!r} could not start ({err.strerror}): set its "
-                        "path in Preferences > Add-ons > vdm-mitsuba (your checkout's .venv/bin/vdm-mitsuba)")
+        if run.steps[run.step][0] in BUILT["text_commands"]:
+            why = (f"the text guidance {preferences().guidance!r} could not start ({err.strerror}): set the "
+                   "vdm-mitsuba of an environment with vdm-mitsuba[text] in Preferences > Add-ons > vdm-mitsuba > "
+                   "Text Guidance")
+        else:  # the wheels missing (a zip of another platform), or Blender's own Python
+            why = err.strerror if err.filename == "vdm_mitsuba" else f"{sys.executable} could not start: {err.strerror}"
+        operator.report({"ERROR"}, f"{run.title}: {why}")
         return {"CANCELLED"}
     if run in runs:  # resumed: it becomes the newest
         runs.remove(run)
@@ -72,6 +81,16 @@ def start(operator, run: Run, resume: bool = False):
         operator.report({"INFO"}, f"{run.name}: running in {run.folder}")
         return {"FINISHED"}
     return finish_waiting(operator, run)
+
+
+NO_GUIDANCE = ("Brush from Text needs the text guidance: an environment with vdm-mitsuba[text], its vdm-mitsuba "
+               "set in Preferences > Add-ons > vdm-mitsuba > Text Guidance (docs/install.md)")
+
+
+def guidance() -> str:
+    """The text guidance's vdm-mitsuba that Preferences name, as an absolute path; '' for none."""
+    chosen = preferences().guidance
+    return bpy.path.abspath(chosen) if chosen else ""
 
 
 def finish_waiting(operator, run: Run):
@@ -197,6 +216,8 @@ class VDM_MITSUBA_OT_brush_from_text(RunOperator, bpy.types.Operator):
     def make_run(self, context):
         if not self.prompt.strip():
             raise UserError("Brush from text: the prompt is empty: type what to sculpt, e.g. A horn++ of a deer")
+        if not guidance():
+            raise UserError(NO_GUIDANCE)
         obj = None
         if self.init_from_sculpt or self.mask_group:
             obj = scene.sculpt_object(context, "Brush from text")

@@ -2,6 +2,7 @@
 import bpy
 
 from . import operators, settings
+from .folders import preferences
 from .runs import INTERRUPTED, RUNNING
 
 
@@ -36,6 +37,9 @@ class VDM_MITSUBA_PT_panel(bpy.types.Panel):
         box.operator("vdm_mitsuba.brush_from_selection").resolution = options.sculpt_resolution  # in Edit Mode
 
         box = section(layout, "Brush from Text", "FONT_DATA")
+        if not preferences().guidance:  # how to get it: the extension does not carry it
+            for line in settings.guidance_steps():
+                box.label(text=line)
         box.prop(options, "prompt", text="")
         box.label(text=options.weights or "Weights: word+ = 1.1, word++ = 1.21, (words)1.3")
         fields(box, options, *settings.GENERATE_FLAGS, "init_from_sculpt")  # the options generate is given

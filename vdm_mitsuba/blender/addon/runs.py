@@ -1,12 +1,16 @@
 """Background runs of the vdm-mitsuba CLI, polled from Blender's main thread; no bpy here.
 
 A run is a folder of its own and a list of CLI commands run one after the other in a subprocess
-(``fit``, then ``generate --init``, then ``export``, say). Its record RUN/run.json holds them, the
-step it is at, its state, the labels of the fields that made it and what it makes when it ends,
-so a Blender started again finds it (``load_runs``). Blender never waits on it: a timer (or an
-operator's ``wait=True`` loop, the same path to its end) calls ``poll``, which starts the next
-command when one ends and hands the run to ``finish`` (in Blender's main thread) when the last
-has succeeded.
+(``fit``, then ``generate --init``, then ``export``, say): Blender's own Python
+(``sys.executable``) running ``-P -m vdm_mitsuba.cli`` on the wheels the extension carries, which
+Blender installed beside its add-ons; the text commands (built.json's ``text_commands``) with
+the vdm-mitsuba of the artist's text guidance environment (its Preferences) instead
+(``command_line``). A crash of a command is its run's failure, never Blender's. Its record
+RUN/run.json holds the commands, the step it is at, its state, the labels of the fields that
+made it and what it makes when it ends, so a Blender started again finds it (``load_runs``).
+Blender never waits on it: a timer (or an operator's ``wait=True`` loop, the same path to its
+end) calls ``poll``, which starts the next command when one ends and hands the run to
+``finish`` (in Blender's main thread) when the last has succeeded.
 
 A command that runs into a run folder (``generate`` and ``fit`` with ``--out OUT.exr``) says
 where it stands in OUT.status.json (vdm_mitsuba.jobs.recorded): state, iteration, total, loss,
@@ -17,6 +21,8 @@ to RUN/error.json (``--error-json``); the add-on words them with its own fields'
 (wording.py). Resume runs the stopped command again, with ``--resume`` when its status names a
 checkpoint, and the commands after it.
 """
+import errno
+import importlib.util
 import json
 import os
 import shutil
@@ -34,6 +40,37 @@ RECORD, ERRORS, LOG = "run.json", "error.json", "log.txt"
 RUNNING, INTERRUPTED, DONE, FAILED = "running", "interrupted", "done", "failed"  # as a status file says them
 # What run.json keeps of a run.
 KEPT = ("name", "title", "labels", "steps", "step", "state", "message", "finish", "created")
+
+
+class NoGuidance(FileNotFoundError):
+    """A text command with no text guidance environment set (Preferences > Add-ons > vdm-mitsuba)."""
+
+
+def wheels_folder() -> str:
+    """The site-packages folder that holds the extension's own vdm_mitsuba wheel (Blender unpacks
+    an extension's wheels there and puts it on sys.path when the extension is enabled)."""
+    spec = importlib.util.find_spec("vdm_mitsuba")
+    if spec is None or not spec.origin:
+        raise FileNotFoundError(errno.ENOENT, "the extension's wheels are not installed: install the zip built for "
+                                "this platform", "vdm_mitsuba")
+    return str(Path(spec.origin).parents[1])
+
+
+def command_line(step: list, guidance: str, errors: Path) -> tuple[list, dict]:
+    """The argument list and environment that run CLI command ``step`` (its name first), its
+    refusal's fields written to ``errors`` (--error-json): a text command through ``guidance``, the
+    vdm-mitsuba of an environment with vdm-mitsuba[text] (NoGuidance if none is set), the others
+    through Blender's own Python on the extension's wheels, which find Blender's numpy and nothing
+    of the user's site-packages."""
+    options = ["--error-json", str(errors), *step]
+    if step[0] in BUILT["text_commands"]:
+        if not guidance:
+            raise NoGuidance(errno.ENOENT, "no text guidance environment is set", "")
+        env = {key: value for key, value in os.environ.items() if key not in ("PYTHONPATH", "PYTHONHOME")}
+        return [guidance, *options], env
+    env = dict(os.environ, PYTHONPATH=wheels_folder(), PYTHONNOUSERSITE="1")
+    # -P: the run folder (its working folder) is not put on sys.path before the wheels
+    return [sys.executable, "-P", "-m", "vdm_mitsuba.cli", *options], env
 
 
 def alive(pid: int) -> bool:
@@ -57,6 +94,18 @@ def alive(pid: int) -> bool:
     return True
 
 
+def replace(source: Path, target: Path, tries: int = 20) -> None:
+    """os.replace, tried again for a second where Windows refuses to replace a file another process
+    has open (a reader of the run's record: PermissionError); elsewhere it succeeds at once."""
+    for attempt in range(tries):
+        try:
+            return os.replace(source, target)
+        except PermissionError:
+            if sys.platform != "win32" or attempt == tries - 1:
+                raise
+            time.sleep(0.05)
+
+
 def clock(seconds: float) -> str:
     """``seconds`` as a progress bar writes a time: MM:SS, or H:MM:SS from an hour."""
     minutes, second = divmod(int(round(seconds)), 60)
@@ -65,7 +114,7 @@ def clock(seconds: float) -> str:
 
 
 class Run:
-    """Commands ``steps`` (argument lists for the executable) run in order in ``folder``.
+    """Commands ``steps`` (the CLI's argument lists) run in order in ``folder``.
 
     title: what made it (an operator's label), heading its messages.  labels: the names of
     that operator's fields by keyword, to word the CLI's errors with.  finish: what the run
@@ -79,7 +128,7 @@ class Run:
         self.title, self.labels, self.finish = title, dict(labels or {}), finish
         self.step, self.state, self.message, self.created = 0, RUNNING, "", time.time()
         self.reason = ""  # a failed command's error, worded with ``labels`` (``message`` heads it with ``title``)
-        self.executable, self.process, self.cancelling, self.seen = None, None, False, None
+        self.guidance, self.process, self.cancelling, self.seen = "", None, False, None
 
     # --- the record ------------------------------------------------------------------------
 
@@ -89,7 +138,7 @@ class Run:
             return
         temporary = self.folder / f".{RECORD}"
         temporary.write_text(json.dumps({key: getattr(self, key) for key in KEPT}, indent=1))
-        os.replace(temporary, self.folder / RECORD)
+        replace(temporary, self.folder / RECORD)
 
     @classmethod
     def load(cls, folder: Path) -> "Run":
@@ -140,9 +189,10 @@ class Run:
 
     # --- running -------------------------------------------------------------------------------
 
-    def start(self, executable: str) -> "Run":
-        """Starts the current command; a missing executable or one that cannot start raises OSError."""
-        self.executable, self.state, self.message, self.cancelling = executable, RUNNING, "", False
+    def start(self, guidance: str) -> "Run":
+        """Starts the current command (a text command through ``guidance``, the text guidance's
+        vdm-mitsuba); a command that cannot start raises OSError (NoGuidance without ``guidance``)."""
+        self.guidance, self.state, self.message, self.cancelling = guidance, RUNNING, "", False
         self._launch()
         return self
 
@@ -154,10 +204,12 @@ class Run:
         self.seen = None
         with open(self.log, "ab") as log:
             try:
-                self.process = subprocess.Popen([self.executable, "--error-json", str(self.folder / ERRORS),
-                                                 *self.steps[self.step]], stdout=log, stderr=subprocess.STDOUT,
-                                                stdin=subprocess.DEVNULL, cwd=self.folder,
-                                                start_new_session=True)  # Ctrl-C in Blender's terminal is not ours
+                argv, env = command_line(self.steps[self.step], self.guidance, self.folder / ERRORS)
+                # Ctrl-C in Blender's terminal is not the command's: a session (POSIX) or process group of its own
+                apart = ({"creationflags": subprocess.CREATE_NEW_PROCESS_GROUP} if sys.platform == "win32"
+                         else {"start_new_session": True})
+                self.process = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                                cwd=self.folder, env=env, **apart)
             except OSError:
                 if self.checkpoint() is None:  # a resumed run keeps its folder for another try
                     self._discard()
@@ -251,14 +303,14 @@ class Run:
         if status is not None and status["state"] == RUNNING:
             self.stop_file().touch()
 
-    def resume(self, executable: str) -> "Run":
+    def resume(self, guidance: str) -> "Run":
         """Runs the stopped command again, with --resume when its checkpoint is there, then the commands after it."""
         args = self.steps[self.step]
         if "--resume" in args:
             args.remove("--resume")
         if self.checkpoint() is not None:
             args.append("--resume")
-        return self.start(executable)
+        return self.start(guidance)
 
     def clear(self) -> None:
         """Removes a run that is not running, its folder and checkpoint with it."""

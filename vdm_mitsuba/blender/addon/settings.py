@@ -2,6 +2,8 @@
 from Text operator and the panel's fields, made from the run options that built.json carries:
 the labels, defaults, limits and choices of ``vdm-mitsuba generate``, and its snapshot
 interval), fit's resolution (Brush from Sculpt's), and the flags they become on the command line."""
+import sys
+
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
@@ -71,9 +73,24 @@ def copy_options(source, target) -> None:
         setattr(target, key, getattr(source, key))
 
 
-def built_executable() -> str:
-    """The vdm-mitsuba that built this extension (built.json), else the one on PATH."""
-    return BUILT["executable"] if BUILT is not None else "vdm-mitsuba"
+# How to get the text guidance, for the panel and Preferences: the extension carries no torch and
+# no diffusion model (extensions.blender.org takes no code fetched at run time), so Brush from
+# Text runs generate in an environment of the artist's own (docs/install.md).
+GUIDANCE_STEPS = ("Brush from Text needs the text guidance, which the extension does not carry:",
+                  'a Python 3.11+ environment of its own with: pip install "vdm-mitsuba[text]"',
+                  "then its vdm-mitsuba in Preferences > Add-ons > vdm-mitsuba > Text Guidance")
+GUIDANCE_GPU = {
+    "win32": "Windows: torch's CUDA build and an NVIDIA driver 535+ (Device cuda); the file is "
+             "ENV\\Scripts\\vdm-mitsuba.exe",
+    "darwin": "macOS: Apple Silicon runs Stable Diffusion on the CPU here (Device cpu); Mitsuba needs "
+              "Homebrew's LLVM (brew install llvm); the file is ENV/bin/vdm-mitsuba",
+    "linux": "Linux: torch's CUDA build and an NVIDIA driver 535+ (Device cuda); the file is ENV/bin/vdm-mitsuba",
+}
+
+
+def guidance_steps() -> tuple:
+    """GUIDANCE_STEPS and this system's line of GUIDANCE_GPU."""
+    return (*GUIDANCE_STEPS, GUIDANCE_GPU.get(sys.platform, GUIDANCE_GPU["linux"]))
 
 
 def _prompt_changed(self, context):
@@ -94,13 +111,17 @@ class VDM_MITSUBA_PG_settings(bpy.types.PropertyGroup):
 class VDM_MITSUBA_preferences(bpy.types.AddonPreferences):
     bl_idname = __package__
 
-    executable: StringProperty(name="vdm-mitsuba", subtype="FILE_PATH", default=built_executable(),
-                               description="the vdm-mitsuba command the add-on runs (default: the one that built it)")
+    guidance: StringProperty(name="Text Guidance", subtype="FILE_PATH", default="",
+                             description="the vdm-mitsuba of an environment with vdm-mitsuba[text], for Brush from "
+                                         "Text (the other brushes run on the extension's own wheels)")
     runs_folder: StringProperty(name="Runs Folder", subtype="DIR_PATH", default="",
                                 description="where each run gets its folder (default: the extension's user folder)")
 
     def draw(self, context):
-        self.layout.prop(self, "executable")
+        self.layout.prop(self, "guidance")
+        if not self.guidance:
+            for line in guidance_steps():
+                self.layout.label(text=line)
         self.layout.prop(self, "runs_folder")
 
 

@@ -15,13 +15,16 @@ def check_prompt(settings_group):
     if not prompt.strip():
         settings_group.weights = ""
         return
+    if not preferences().guidance:
+        settings_group.weights = "Weights: set the text guidance in Preferences (below)"
+        return
     folder = new_folder("weights")
     run = Run("weights", folder, [["prompt-weights", prompt, "--guidance", settings_group.guidance]],
               "Weights", labels(settings_group))
     try:
-        run.start(bpy.path.abspath(preferences().executable))
+        run.start(bpy.path.abspath(preferences().guidance))
     except OSError as err:
-        settings_group.weights = f"vdm-mitsuba could not start: {err.strerror}"
+        settings_group.weights = f"the text guidance could not start: {err.strerror}"
         return
     WEIGHTS.append((settings_group, prompt, run))
     if not bpy.app.timers.is_registered(poll_weights):
