@@ -38,7 +38,28 @@ def test_too_old_llvm_is_refused_before_drjit_loads(tmp_path):
 def test_an_unknown_device_is_named_as_the_api_takes_it():
     with pytest.raises(InputError) as raised:
         check_device("tpu")
-    assert (str(raised.value), raised.value.keyword) == ("device = 'tpu': expected one of cpu, cuda", "device")
+    assert (str(raised.value), raised.value.keyword) == ("device = 'tpu': expected one of cpu, cuda, mps", "device")
+
+
+def test_mps_is_stable_diffusion_on_apples_gpu_in_fp32():
+    """mps renders with Mitsuba's llvm variant; without Apple's GPU (here) it is refused in one line
+    with the fix; half precision is refused on it whatever the machine."""
+    import torch
+
+    from vdm_mitsuba.backend import VARIANTS
+    from vdm_mitsuba.config import check_device_precision
+
+    assert VARIANTS["mps"] == VARIANTS["cpu"] == "llvm_ad_rgb"
+    if not torch.backends.mps.is_available():
+        with pytest.raises(InputError) as raised:
+            check_device("mps")
+        assert str(raised.value) == ("device mps: no Apple MPS device is available here (Apple Silicon with an arm64 "
+                                     "Python); use device='cpu'")
+    for precision in ("bf16", "fp16"):
+        with pytest.raises(InputError) as raised:
+            check_device_precision("mps", precision)
+        assert "fp32 on the mps device" in str(raised.value)
+    check_device_precision("mps", "fp32")
 
 
 def test_llvm_found_where_each_system_keeps_it():

@@ -13,7 +13,8 @@ from .errors import InputError
 from .wording import Words, hint, named
 
 MIN_LLVM = 16
-VARIANTS = {"cpu": "llvm_ad_rgb", "cuda": "cuda_ad_rgb"}
+# mps: Stable Diffusion on Apple's GPU, Mitsuba on the CPU through LLVM (its Metal variant is not used)
+VARIANTS = {"cpu": "llvm_ad_rgb", "cuda": "cuda_ad_rgb", "mps": "llvm_ad_rgb"}
 DEVICES = tuple(VARIANTS)  # the devices a run, eval and the studio take: one list for every door
 # Where each system keeps libLLVM (SPEC section 8): Debian's and Fedora's packages; Homebrew's
 # formulas on macOS (Apple Silicon, then Intel; a versioned one, llvm@18, in its own folder); the
@@ -108,12 +109,23 @@ def check_device(device: str) -> None:
         raise InputError.bad_value("device", device, f"one of {', '.join(DEVICES)}")
     if device == "cuda" and (problem := cuda_problem()) is not None:
         raise InputError(Words(named("device", device), f": {problem}; use ", hint("device", "cpu")))
+    if device == "mps" and (problem := mps_problem()) is not None:
+        raise InputError(Words(named("device", device), f": {problem}; use ", hint("device", "cpu")))
+
+
+def mps_problem() -> str | None:
+    """Why 'mps' cannot run here, or None (Apple Silicon, macOS 12.6+, an arm64 Python and torch)."""
+    import torch
+
+    if not torch.backends.mps.is_available():
+        return "no Apple MPS device is available here (Apple Silicon with an arm64 Python)"
+    return None
 
 
 def mitsuba(device: str = "cpu"):
     """The mitsuba module with the variant for ``device`` ('cpu' -> llvm_ad_rgb, 'cuda' -> cuda_ad_rgb)."""
     check_device(device)
-    if device == "cpu":
+    if VARIANTS[device].startswith("llvm"):
         configure_llvm()
     import mitsuba as mi
 

@@ -22,7 +22,7 @@ from .axes import INIT_PRESETS, MESH_FRAMES, UP_AXES
 from .backend import DEVICES
 from .diffusion import DEFAULT_MODEL, GUIDANCE_NAMES, MAX_CFG_SCALE, NEGATIVE_PROMPT, PRECISIONS
 from .errors import InputError
-from .naming import config_path, prompt_of
+from .naming import config_prompt
 from .stamp import VIEWS
 from .vdm import MIN_RESOLUTION
 from .wording import Words, setting
@@ -112,13 +112,16 @@ def _require(ok: bool, section: str, name: str, value, expected: str):
 
 
 def check_device_precision(device: str, precision: str | None = None) -> None:
-    """The device and precision rules, for a run's config and a loaded guide alike: cpu or cuda,
-    one of PRECISIONS, and no fp16 on the CPU."""
-    _require(device in DEVICES, "render", "device", device, "'cpu' or 'cuda'")
+    """The device and precision rules, for a run's config and a loaded guide alike: one of DEVICES,
+    one of PRECISIONS, no fp16 on the CPU, fp32 alone on MPS."""
+    _require(device in DEVICES, "render", "device", device, " or ".join(f"'{d}'" for d in DEVICES))
     if precision is not None:
         _require(precision in PRECISIONS, "guidance", "precision", precision, " or ".join(PRECISIONS))
         _require(not (device == "cpu" and precision == "fp16"), "guidance", "precision", precision,
                  "bf16 or fp32 on the CPU (fp16 is for the cuda device)")
+        # MPS's half precision has crashed and given NaNs or noise with SD 2.x (SPEC section 8)
+        _require(not (device == "mps" and precision != "fp32"), "guidance", "precision", precision,
+                 "fp32 on the mps device (its half precision has given NaNs with Stable Diffusion 2.x)")
 
 
 @dataclass(frozen=True)
@@ -160,7 +163,8 @@ class RenderConfig:
                                   open=(True, True))
     elevation_max: float = option(60.0, "--elevation-max", "Highest camera (degrees)", "highest camera elevation, "
                                   "degrees", limits=(-90, 90), open=(True, True))
-    device: str = option("cpu", "--device", "Device", "cpu (Mitsuba llvm) or cuda (Mitsuba cuda)", DEVICES)
+    device: str = option("cpu", "--device", "Device", "cpu (Mitsuba llvm), cuda (Mitsuba cuda) or mps (Stable "
+                         "Diffusion on Apple's GPU, Mitsuba llvm)", DEVICES)
     normal_space: str = option("release", "--normal-space", "Normal maps", "normal maps: release (the authors' "
                                "first-view clip space), camera (each view's) or world", NORMAL_SPACES)
 
@@ -463,8 +467,7 @@ def read_toml(path) -> dict:
 def brush_prompt(path) -> str | None:
     """The prompt in the config beside brush ``path`` (BRUSH.toml's [guidance] prompt), if any;
     a config that cannot be read is an InputError."""
-    config = config_path(path)
-    return prompt_of(read_toml(config)) if config.is_file() else None
+    return config_prompt(path, read_toml)
 
 
 def recorded_threads(config, source: str | None = None) -> int | None:

@@ -34,6 +34,14 @@ def prompt_of(tables: dict) -> str | None:
     return prompt if isinstance(prompt, str) and prompt.strip() else None
 
 
+def config_prompt(exr, read) -> str | None:
+    """The prompt of the run config beside brush ``exr``, if it has one; ``read`` gives a TOML
+    file's tables (the package's raises InputError for one it cannot read, the Blender add-on's
+    gives none, so the brush is named by its file)."""
+    config = config_path(exr)
+    return prompt_of(read(config)) if config.is_file() else None
+
+
 def brush_name(exr, prompt: str | None) -> str:
     """A brush's name: its prompt (whitespace collapsed) when it has one, else the EXR's file stem."""
     return " ".join(prompt.split()) if prompt else Path(exr).stem

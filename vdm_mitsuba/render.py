@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .backend import mitsuba
+from .backend import VARIANTS, mitsuba
 
 BACKGROUND = 0.25  # grey behind the mesh, as in the authors' release
 CLIP_NEAR, CLIP_FAR = 0.1, 1000.0  # the release's perspective (utils.sample_view_obj)
@@ -107,7 +107,7 @@ class NormalRenderer:
         self.mi, self.dr = mi, dr
         # One Dr.Jit thread on the CPU, set once: atomic gradient sums in a fixed order, so a seeded
         # or resumed run repeats bit for bit (docs/fidelity.md, "Runs that repeat").
-        if device == "cpu":
+        if VARIANTS[device].startswith("llvm"):  # cpu, and mps (whose renders are the CPU's)
             dr.set_thread_count(1)
         self.resolution, self.views, self.fov, self.normal_space = resolution, views, fov, normal_space
         self.static, self._placed = static, False

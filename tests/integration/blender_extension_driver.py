@@ -126,10 +126,11 @@ def draw_panel() -> list:
     return panel.layout.drawn
 
 
-def drive(operators, run, stop_at=None) -> list:
-    """Calls the add-on's timer as Blender would until ``run`` ends (or reaches iteration ``stop_at``)."""
+def drive(run_list, run, stop_at=None) -> list:
+    """Calls the add-on's timer (runs.poll_runs) as Blender would until ``run`` ends (or reaches
+    iteration ``stop_at``)."""
     seen = []
-    while operators.poll_runs() is not None and run.state == "running":
+    while run_list.poll_runs() is not None and run.state == "running":
         seen.append(run.line())
         if stop_at is not None and run.iteration >= stop_at:
             break
@@ -145,7 +146,7 @@ def main(spec_path):
         bpy.data.objects.remove(obj)
     report["install"] = sorted(bpy.ops.extensions.package_install_files(filepath=spec["zip"], repo="user_default",
                                                                         enable_on_install=True))
-    operators, weights = (importlib.import_module(f"{ADDON}.{name}") for name in ("operators", "weights"))
+    run_list, weights = (importlib.import_module(f"{ADDON}.{name}") for name in ("runs", "weights"))
     preferences = bpy.context.preferences.addons[ADDON].preferences
     report["guidance"] = preferences.guidance
     report["panel"] = hasattr(bpy.types, "VDM_MITSUBA_PT_panel")
@@ -278,41 +279,41 @@ def main(spec_path):
     long = dict(TINY, iterations=60, snapshot_every=5)  # long enough that the driver sees it at iteration 6 and 11
     background = report["background"] = attempt(ops.brush_from_text, prompt="A dragon scale surface",
                                                  model=spec["model"], **long)
-    run = operators.latest()
-    background["timer"] = bpy.app.timers.is_registered(operators.poll_runs)
-    background["statuses"] = drive(operators, run)
+    run = run_list.latest()
+    background["timer"] = bpy.app.timers.is_registered(run_list.poll_runs)
+    background["statuses"] = drive(run_list, run)
     background.update(state=run.state, exr=str(run.output(0)), snapshot=str(run.snapshot()),
                       brush=bpy.data.brushes["A dragon scale surface"]["vdm_mitsuba_source"])
     cancelled = report["cancelled"] = attempt(ops.brush_from_text, prompt="A dragon scale surface",
                                               model=spec["model"], **long)
-    run = operators.latest()
-    drive(operators, run, stop_at=6)  # after the first snapshot
+    run = run_list.latest()
+    drive(run_list, run, stop_at=6)  # after the first snapshot
     ops.cancel()
     cancelled["stop_file"] = run.stop_file().is_file()  # the request, in the run folder
-    cancelled["statuses"] = drive(operators, run)
+    cancelled["statuses"] = drive(run_list, run)
     cancelled.update(state=run.state, message=run.message, checkpoint=str(run.checkpoint()),
                      checkpoint_kept=run.checkpoint() is not None, stop_file_after=run.stop_file().is_file(),
                      status=run.status())
     bpy.context.scene.vdm_mitsuba.mask_group = "mask"
     report["panel_draw"] = draw_panel()
     report["resumed"] = attempt(ops.resume)  # in the background, past its next checkpoint, then Blender quits
-    drive(operators, run, stop_at=11)
+    drive(run_list, run, stop_at=11)
     report["quit"] = {"folder": run.folder.name, "iteration": run.iteration, "state": run.state}
 
     # 10. a run stopped between its commands (two imports, cancelled during the first), cleared next session
     between = report["between"] = attempt(ops.import_vdm, directory=str(imports[0].parent),
                                           files=[{"name": p.name} for p in imports], in_axes="blender")
-    stopped = operators.latest()
+    stopped = run_list.latest()
     ops.cancel(folder=stopped.folder.name)
-    drive(operators, stopped)
+    drive(run_list, stopped)
     between.update(state=stopped.state, message=stopped.message, step=stopped.step, folder=stopped.folder.name)
 
     # 11. a run whose Blender never saw it end (killed mid-run: nothing asked it to stop): its first
     # command goes on alone, and the next Blender starts the one left (generate, then export)
     orphan = report["orphan"] = attempt(ops.brush_from_text, prompt="A knot of wood", model=spec["model"],
                                         **dict(TINY, iterations=20))
-    run = operators.latest()
-    operators.RUNS.remove(run)  # this Blender forgets it, as a killed one does
+    run = run_list.latest()
+    run_list.RUNS.remove(run)  # this Blender forgets it, as a killed one does
     orphan.update(folder=run.folder.name, step=run.step, commands=[step[0] for step in run.steps])
 
     report["runs"] = sorted(p.name for p in runs_folder().iterdir())
@@ -348,12 +349,12 @@ def restarted(spec_path):
     if ADDON not in bpy.context.preferences.addons:
         bpy.ops.preferences.addon_enable(module=ADDON)
     bpy.context.preferences.addons[ADDON].preferences.guidance = spec["guidance"]  # unsaved preferences: set again
-    operators = importlib.import_module(ADDON + ".operators")
+    run_list = importlib.import_module(ADDON + ".runs")
     ops = bpy.ops.vdm_mitsuba
-    runs = {run.folder.name: run for run in operators.known_runs()}
+    runs = {run.folder.name: run for run in run_list.known_runs()}
     report = {"listed": {name: run.state for name, run in runs.items()}}
     quit_run = runs[first["quit"]["folder"]]
-    drive(operators, quit_run)  # it may still be finishing its iteration when this Blender starts
+    drive(run_list, quit_run)  # it may still be finishing its iteration when this Blender starts
     report["quit_run"] = {"state": quit_run.state, "message": quit_run.message, "iteration": quit_run.iteration}
     report["resumed"] = attempt(ops.resume, folder=quit_run.folder.name, wait=True)
     report["resumed"].update(state=quit_run.state, exr=str(quit_run.output(0)),
@@ -362,7 +363,7 @@ def restarted(spec_path):
     report["cleared"]["gone"] = not (runs_folder() / first["between"]["folder"]).exists()
     orphan = runs[first["orphan"]["folder"]]
     report["orphan"] = {"listed": report["listed"][orphan.folder.name]}
-    drive(operators, orphan)
+    drive(run_list, orphan)
     brush = bpy.data.brushes.get("A knot of wood")
     report["orphan"].update(state=orphan.state, message=orphan.message, step=orphan.step, exr=str(orphan.output(0)),
                             brush=brush["vdm_mitsuba_source"] if brush is not None else None)

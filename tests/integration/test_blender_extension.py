@@ -33,6 +33,8 @@ from vdm_mitsuba.stamp import Dab, builtin_mesh, stamp
 ROOT = Path(__file__).resolve().parents[2]
 DRIVER = Path(__file__).with_name("blender_extension_driver.py")
 DABS = [Dab((0.1, -0.2, 0.0), 0.8, 1.0)]
+# Blender's user folder, so every run folder, sculpt and brush path has a space and a non-ASCII letter
+USER = "blender user ü"
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +69,7 @@ def extension(tmp_path_factory, tiny_model):
     # quicker, and the same in every process (SPEC section 6)
     (tmp / "home").mkdir()
     env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp / "home"), "LANG": "C.UTF-8",
-           "BLENDER_USER_RESOURCES": str(tmp / "blender"), "OMP_NUM_THREADS": "1"}
+           "BLENDER_USER_RESOURCES": str(tmp / USER), "OMP_NUM_THREADS": "1"}
     for session in ([], ["--restarted"]):  # the second: Blender started again on the same folders
         done = subprocess.run([python, str(DRIVER), str(tmp / "spec.json"), *session], env=env, capture_output=True,
                               text=True, timeout=900)
@@ -185,7 +187,7 @@ def test_installed_with_blenders_installer(extension):
     report = extension["report"]
     assert report["install"] == ["FINISHED"] and report["panel"]
     assert report["guidance"] == ""  # none until the artist sets one
-    assert report["runs_folder"].startswith(str(extension["tmp"] / "blender"))  # not the user's configuration
+    assert report["runs_folder"].startswith(str(extension["tmp"] / USER))  # not the user's configuration
 
 
 def test_runs_are_blenders_own_python_on_the_zips_wheels_with_blenders_numpy(extension):
@@ -200,7 +202,7 @@ def test_runs_are_blenders_own_python_on_the_zips_wheels_with_blenders_numpy(ext
     assert modules, python["stderr"]
     assert modules["numpy"] == python["blender_numpy"] and modules["numpy"][0].startswith("1.26."), modules["numpy"]
     assert Path(modules["numpy"][1]).is_relative_to(blender.parents[1]), modules["numpy"]  # .venv-blender's
-    wheels = tmp / "blender" / "extensions" / ".local"
+    wheels = tmp / USER / "extensions" / ".local"
     for name in ("scipy", "igl", "OpenEXR", "PIL", "vdm_mitsuba"):
         assert Path(modules[name][1]).is_relative_to(wheels), (name, modules[name])
     assert "numpy" not in python["wheels"] and "vdm_mitsuba" in python["wheels"], python["wheels"]
@@ -560,3 +562,51 @@ def test_brush_from_selection_is_picks_brush(extension, tmp_path, case):
     assert difference <= 1e-5
     export_brush(source, tmp_path / "expected.exr", resolution=128)
     np.testing.assert_array_equal(np.load(tmp / f"selection_{case}_pixels.npy"), read_exr(tmp_path / "expected.exr"))
+
+
+@pytest.mark.slow
+def test_the_same_brushes_with_numpy_1_26_and_2(linux_zip, tmp_path):
+    """fit (a computed map and a UV bake), pick and export on the zip's wheels in Blender's Python
+    (numpy 1.26, scipy 1.15) give the bytes this venv's numpy 2 and scipy 1.17 give (measured:
+    bit for bit)."""
+    import pyvista as pv
+
+    from vdm_mitsuba.exchange.meshes import write_ply
+
+    site = tmp_path / "site"
+    with zipfile.ZipFile(linux_zip) as archive:
+        for name in archive.namelist():
+            if name.startswith("wheels/") and "cp313" not in name and "abi3" not in name:
+                archive.extract(name, tmp_path)
+    for wheel in (tmp_path / "wheels").glob("*.whl"):
+        zipfile.ZipFile(wheel).extractall(site)
+    plane = pv.Plane(i_size=2, j_size=2, i_resolution=32, j_resolution=32).triangulate()
+    vertices = np.asarray(plane.points, np.float32)
+    vertices[:, 2] = 0.2 * np.exp(-(vertices[:, 0] ** 2 + vertices[:, 1] ** 2) / 0.1)
+    write_ply(tmp_path / "uvs.ply", vertices, plane.faces.reshape(-1, 4)[:, 1:], plane.active_texture_coordinates)
+    assert main(["stamp", str(ROOT / "scenes" / "leaning_bump.exr"), "--on", "sphere", "--at", "0", "0", "1",
+                 "--radius", "0.4", "--out", str(tmp_path / "stamped.ply")]) == 0
+    commands = [["fit", str(ROOT / "scenes" / "ear.ply"), "--out", "ear.exr", "--resolution", "128"],
+                ["fit", str(tmp_path / "uvs.ply"), "--out", "uvs.exr", "--resolution", "128"],
+                ["pick", str(tmp_path / "stamped.ply"), "--at", "0", "0", "1", "--radius", "0.4", "--resolution", "128",
+                 "--out", "picked.exr"],
+                ["export", "ear.exr", "--out", "ear_blender.exr", "--resolution", "128"]]
+    pythons = {"1.26": ([blender_python(), "-P"], {"PYTHONPATH": str(site), "PYTHONNOUSERSITE": "1"}),
+               "2": ([sys.executable], {"PYTHONPATH": str(ROOT)})}
+    for version, (python, env) in pythons.items():
+        (tmp_path / version).mkdir()
+        for command in commands:
+            done = subprocess.run([*python, "-m", "vdm_mitsuba.cli", *command, "--quiet"][:-1 if command[0] ==
+                                  "export" else None], cwd=tmp_path / version, capture_output=True, text=True,
+                                  env={"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "OMP_NUM_THREADS": "1", **env})
+            assert done.returncode == 0, done.stderr[-2000:]
+    probe = subprocess.run([*pythons["1.26"][0], "-c", "import numpy, scipy; print(numpy.__version__, "
+                            "scipy.__version__)"], env={**pythons["1.26"][1], "PATH": "/usr/bin:/bin"},
+                           capture_output=True, text=True)
+    assert probe.stdout.startswith("1.26.") and " 1.15." in probe.stdout, probe.stdout + probe.stderr
+    import numpy
+
+    assert int(numpy.__version__.split(".")[0]) == 2
+    for name in ("ear", "uvs", "picked", "ear_blender"):
+        np.testing.assert_array_equal(read_exr(tmp_path / "1.26" / f"{name}.exr"),
+                                      read_exr(tmp_path / "2" / f"{name}.exr"), err_msg=name)

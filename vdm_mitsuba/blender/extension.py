@@ -24,9 +24,9 @@ import sys
 import zipfile
 from pathlib import Path
 
-from .. import __version__, naming, wording
+from .. import __version__, axes, naming, wording
 from ..assets import in_blender as assets
-from ..config import FOLDER_OPTIONS, SNAPSHOT_EVERY, run_options
+from ..config import FOLDER_OPTIONS, MASK_RATIOS, SNAPSHOT_EVERY, run_options
 from ..errors import InputError
 from ..exchange.atomic import atomic_path, check_output_path
 from ..runs.folder import STATUS_SUFFIX, STOP_SUFFIX
@@ -49,6 +49,7 @@ WHEELS = ("scipy>=1.15,<1.16", "OpenEXR==3.5.3", "libigl==2.6.3", "pillow>=10,<1
 MAX_BYTES = 150 * 2 ** 20  # a zip per platform stays under this (what extensions.blender.org takes comfortably)
 # The commands the add-on runs in the text guidance's environment (its Preferences), not on the wheels.
 TEXT_COMMANDS = ("generate", "prompt-weights")
+ADDON_COMMANDS = ("fit", "pick", "export", "blender-library", *TEXT_COMMANDS)  # the commands it builds lines of
 MANIFEST = '''\
 schema_version = "1.0.0"
 id = "{id}"
@@ -91,10 +92,28 @@ def panel_options() -> list[dict]:
     return [option_fields(options[keyword]) for keyword in PANEL_OPTIONS]
 
 
+def command_flags() -> dict:
+    """The flags of the commands the add-on runs (ADDON_COMMANDS; "" the CLI's own, --error-json)
+    by keyword, as the CLI's parser has them, so the add-on writes its command lines from them."""
+    from ..cli import build_parser, command_parsers
+
+    def flags(parser) -> dict:
+        found = {}
+        for action in parser._actions:
+            if action.option_strings and action.dest != "help":
+                found.setdefault(action.dest, action.option_strings[0])
+        return found
+
+    parser = build_parser()
+    return {"": flags(parser), **{name: flags(command_parsers(parser)[name]) for name in ADDON_COMMANDS}}
+
+
 def built() -> dict:
     """What built.json says: the version; generate's panel options; fit's resolution (Brush from
     Sculpt's field); the snapshot interval as a field; the names of a run folder's status and
-    stop files beside OUT.exr; the commands that run in the text guidance's environment."""
+    stop files beside OUT.exr; the commands that run in the text guidance's environment; the
+    flags of the commands the add-on runs; the channel presets an EXR is read in (export's
+    --in-axes) and the paper's mask-ratio presets."""
     snapshots = FOLDER_OPTIONS["snapshot_every"]
     fit_resolution = next(option for option in run_options("fit") if option.keyword == "resolution")
     return {"version": __version__, "options": panel_options(),
@@ -102,7 +121,8 @@ def built() -> dict:
             "snapshot_every": {"keyword": "snapshot_every", "flag": snapshots.flag, "label": snapshots.label,
                                "help": snapshots.help, "type": "int", "default": SNAPSHOT_EVERY["generate"],
                                "min": snapshots.limits[0], "max": snapshots.limits[1], "choices": []},
-            "run_files": {"status": STATUS_SUFFIX, "stop": STOP_SUFFIX}, "text_commands": list(TEXT_COMMANDS)}
+            "run_files": {"status": STATUS_SUFFIX, "stop": STOP_SUFFIX}, "text_commands": list(TEXT_COMMANDS),
+            "flags": command_flags(), "in_axes": list(axes.PRESETS), "mask_ratios": MASK_RATIOS}
 
 
 def this_platform() -> str:

@@ -11,7 +11,7 @@ continues them. Built by ``vdm-mitsuba blender-extension``.
 """
 import bpy
 
-from . import operators, panel, settings, weights
+from . import operators, panel, runs, settings, weights
 
 CLASSES = settings.CLASSES + operators.CLASSES + panel.CLASSES
 
@@ -20,13 +20,13 @@ def register():
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     bpy.types.Scene.vdm_mitsuba = bpy.props.PointerProperty(type=settings.VDM_MITSUBA_PG_settings)
-    bpy.app.timers.register(operators.poll_runs, first_interval=1.0)  # finds the runs an earlier session left
+    bpy.app.timers.register(runs.poll_runs, first_interval=1.0)  # finds the runs an earlier session left
 
 
 def unregister():
-    for run in operators.RUNS:
+    for run in runs.RUNS:
         run.cancel()  # each keeps its checkpoint; the next session lists it, to Resume or Clear
-    for timer in (operators.poll_runs, weights.poll_weights):
+    for timer in (runs.poll_runs, weights.poll_weights):
         if bpy.app.timers.is_registered(timer):
             bpy.app.timers.unregister(timer)
     del bpy.types.Scene.vdm_mitsuba

@@ -1,8 +1,8 @@
 """The add-on's operators: each checks its input, makes a run folder and starts a background run
 of the CLI (runs.py); ``wait=True`` polls that same run to its end before returning, for scripts
 and tests. Every failure is one line in Blender's report and leaves no brush and no run folder.
-The runs of earlier sessions are found again in the runs folder (``known_runs``): Cancel,
-Resume and Clear act on them as on this session's."""
+The runs of earlier sessions are found again in the runs folder (runs.known_runs): Cancel,
+Resume and Clear act on them as on this session's; what a finished run makes is scene.finish's."""
 import shutil
 import sys
 import time
@@ -14,44 +14,9 @@ from bpy.props import BoolProperty, CollectionProperty, EnumProperty, StringProp
 
 from . import scene, selection, settings
 from .folders import labels, new_folder, preferences, runs_folder
-from .naming import brush_name, prompt_of, slug, tool_resolution
-from .runs import BUILT, DONE, INTERRUPTED, RUNNING, NoGuidance, Run, load_runs
-from .scene import UserError
-
-RUNS = []  # every run of the runs folder, this session's and earlier ones, oldest first
-LOADED = []  # the runs folder RUNS were read from
-
-
-def known_runs() -> list:
-    """RUNS, read from the runs folder the first time it is asked for (a Blender started again
-    finds the runs its last session left: running, stopped, done)."""
-    folder = runs_folder()
-    if LOADED != [folder]:
-        RUNS[:] = load_runs(folder)
-        LOADED[:] = [folder]
-        for run in RUNS:  # one still going may have commands left to start
-            run.guidance = guidance()
-        if any(run.state == RUNNING for run in RUNS) and not bpy.app.timers.is_registered(poll_runs):
-            bpy.app.timers.register(poll_runs, first_interval=0.5)
-    return RUNS
-
-
-def finish(run: Run) -> None:
-    """What ``run`` makes when its last command has succeeded, by the kind its record names."""
-    FINISHES[run.finish["kind"]](run, run.finish)
-
-
-def poll_runs():
-    """Moves every running run on; a timer while any runs (Blender calls it; tests call it themselves)."""
-    running = [run for run in known_runs() if run.poll(finish)]
-    for window in bpy.context.window_manager.windows:
-        for area in window.screen.areas:
-            if area.type in ("VIEW_3D", "STATUSBAR"):
-                area.tag_redraw()
-    workspace = bpy.context.workspace
-    if workspace is not None:
-        workspace.status_text_set(running[-1].line() if running else None)
-    return 0.5 if running else None
+from .naming import brush_name, config_prompt, slug, tool_resolution
+from .runs import BUILT, DONE, INTERRUPTED, RUNNING, NoGuidance, Run, chosen, cli, guidance, known_runs, watch
+from .scene import UserError, finish
 
 
 def start(operator, run: Run, resume: bool = False):
@@ -76,8 +41,7 @@ def start(operator, run: Run, resume: bool = False):
         runs.remove(run)
     runs.append(run)
     if not operator.wait:
-        if not bpy.app.timers.is_registered(poll_runs):
-            bpy.app.timers.register(poll_runs, first_interval=0.5)
+        watch()
         operator.report({"INFO"}, f"{run.name}: running in {run.folder}")
         return {"FINISHED"}
     return finish_waiting(operator, run)
@@ -85,12 +49,6 @@ def start(operator, run: Run, resume: bool = False):
 
 NO_GUIDANCE = ("Brush from Text needs the text guidance: an environment with vdm-mitsuba[text], its vdm-mitsuba "
                "set in Preferences > Add-ons > vdm-mitsuba > Text Guidance (docs/install.md)")
-
-
-def guidance() -> str:
-    """The text guidance's vdm-mitsuba that Preferences name, as an absolute path; '' for none."""
-    chosen = preferences().guidance
-    return bpy.path.abspath(chosen) if chosen else ""
 
 
 def finish_waiting(operator, run: Run):
@@ -131,16 +89,8 @@ class RunOperator:
                     "sculpt": sculpt.name if sculpt is not None else None, "in_axes": "blender"})
 
 
-def finish_brush(run: Run, made: dict) -> None:
-    """The brush from what export wrote (RUN/NAME_blender.exr)."""
-    source = run.folder / made["exr"]
-    scene.add_brush(bpy.context, made["name"], source.with_name(source.stem + "_blender.exr"), made["description"],
-                    source, made["in_axes"], bpy.data.objects.get(made["sculpt"]) if made["sculpt"] else None)
-
-
 def export_step(exr: str, resolution: int) -> list:
-    return ["export", exr, "--out", exr.replace(".exr", "_blender.exr"), "--resolution",
-            str(tool_resolution(resolution))]
+    return cli("export", exr, out=exr.replace(".exr", "_blender.exr"), resolution=tool_resolution(resolution))
 
 
 class MeshBrushOperator(RunOperator):
@@ -161,7 +111,7 @@ class VDM_MITSUBA_OT_brush_from_sculpt(MeshBrushOperator, bpy.types.Operator):
         folder = new_folder(obj.name)
         scene.export_sculpt(context, obj, folder / "sculpt.ply")
         exr = slug(obj.name) + ".exr"
-        steps = [["fit", str(folder / "sculpt.ply"), "--out", exr, "--resolution", str(self.resolution)],
+        steps = [cli("fit", folder / "sculpt.ply", out=exr, resolution=self.resolution),
                  export_step(exr, self.resolution)]
         description = f"VDM brush of the sculpt {obj.name!r}, made by vdm-mitsuba fit in {folder}."
         # named as a library of its EXR names it (no prompt: the file's stem)
@@ -194,10 +144,9 @@ class VDM_MITSUBA_OT_brush_from_selection(MeshBrushOperator, bpy.types.Operator)
         scene.export_sculpt(context, obj, folder / "sculpt.ply", polygons=True)
         (folder / "faces.txt").write_text("".join(f"{face}\n" for face in region.faces))
         exr = slug(name) + ".exr"
-        steps = [["pick", str(folder / "sculpt.ply"), "--at", *(f"{c:.9g}" for c in region.centre),
-                  "--radius", f"{region.radius:.9g}", "--view", ",".join(f"{c:.9g}" for c in (*right, *up)),
-                  "--faces", str(folder / "faces.txt"), "--up-axis", "Z", "--resolution", str(self.resolution),
-                  "--out", exr],
+        steps = [cli("pick", folder / "sculpt.ply", at=[f"{c:.9g}" for c in region.centre],
+                     radius=f"{region.radius:.9g}", view=",".join(f"{c:.9g}" for c in (*right, *up)),
+                     faces=folder / "faces.txt", up_axis="Z", resolution=self.resolution, out=exr),
                  export_step(exr, self.resolution)]
         description = (f"VDM brush picked by vdm-mitsuba pick off {len(region.faces)} faces of {obj.name!r}, "
                        f"radius {region.radius:.4g}, in {folder}.")
@@ -225,15 +174,16 @@ class VDM_MITSUBA_OT_brush_from_text(RunOperator, bpy.types.Operator):
                 raise UserError(f"Brush from text: {obj.name!r} has no vertex group {self.mask_group!r} for the mask")
         name = " ".join(self.prompt.split())
         folder = new_folder(name)
-        steps, generate = [], ["generate", self.prompt, "--out", "brush.exr"]
+        steps, given = [], {}
         if self.init_from_sculpt:
             scene.export_sculpt(context, obj, folder / "sculpt.ply")
-            steps.append(["fit", str(folder / "sculpt.ply"), "--out", "init.exr", "--resolution", str(self.resolution)])
-            generate += ["--init", str(folder / "init.exr")]
+            steps.append(cli("fit", folder / "sculpt.ply", out="init.exr", resolution=self.resolution))
+            given["init"] = folder / "init.exr"
         if self.mask_group:
             scene.write_mask(obj, self.mask_group, folder / "mask.png")
-            generate += ["--mask", str(folder / "mask.png"), "--mask-ratio", self.mask_ratio]
-        steps += [generate + settings.generate_flags(self), export_step("brush.exr", self.resolution)]
+            given.update(mask=folder / "mask.png", mask_ratio=self.mask_ratio)
+        generate = cli("generate", self.prompt, out="brush.exr", **given, **settings.generate_options(self))
+        steps += [generate, export_step("brush.exr", self.resolution)]
         description = f"Text2VDM brush for {self.prompt!r}, made by vdm-mitsuba generate in {folder}."
         return self.brush_run(name, folder, steps, "brush.exr", description, obj)
 
@@ -264,30 +214,19 @@ class VDM_MITSUBA_OT_import_vdm(RunOperator, bpy.types.Operator):
             if path.suffix.lower() != ".exr" or not path.is_file():
                 raise UserError(f"Import VDM: {path}: expected an existing brush EXR")
         folder = new_folder(paths[0].stem)
-        names = [brush_name(path, config_prompt(path)) for path in paths]
-        steps = [["export", str(path), "--in-axes", self.in_axes, "--out", f"{k}_blender.exr"]
-                 for k, path in enumerate(paths)]
+        names = [brush_name(path, config_prompt(path, toml_tables)) for path in paths]
+        steps = [cli("export", path, in_axes=self.in_axes, out=f"{k}_blender.exr") for k, path in enumerate(paths)]
         return Run(names[0] if len(names) == 1 else f"{len(names)} brushes", folder, steps, self.bl_label,
                    labels(self), {"kind": "import", "sources": [str(path) for path in paths], "names": names,
                                   "in_axes": self.in_axes})
 
 
-def finish_import(run: Run, made: dict) -> None:
-    for k, (path, name) in enumerate(zip(made["sources"], made["names"], strict=True)):
-        active = bpy.context.active_object
-        scene.add_brush(bpy.context, name, run.folder / f"{k}_blender.exr",
-                        f"VDM brush imported by vdm-mitsuba from {path} (channels {made['in_axes']}).", path,
-                        made["in_axes"], active if active is not None and active.type == "MESH" else None)
-
-
-def config_prompt(path: Path) -> str | None:
-    """The prompt of the run config beside brush ``path``, as blender-library reads it; None
-    when there is none or it cannot be read (the brush is then named by its file)."""
-    config = path.with_suffix(".toml")
+def toml_tables(path: Path) -> dict:
+    """A TOML file's tables; none for one that cannot be read (its brush is named by its file)."""
     try:
-        return prompt_of(tomllib.loads(config.read_text())) if config.is_file() else None
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        return None
+        return {}
 
 
 def library_items(self, context):
@@ -324,34 +263,14 @@ class VDM_MITSUBA_OT_save_library(RunOperator, bpy.types.Operator):
             raise UserError(f"Save to library: brush {gone[0].name!r}: its file {gone[0][scene.SOURCE]} is gone")
         out = Path(bpy.path.abspath(library.path)) / (self.filename if self.filename.endswith(".blend")
                                                       else self.filename + ".blend")
-        catalog = ["--catalog", self.catalog] if self.catalog else []
         groups = {}  # blender-library reads one channel preset and writes one size per call
         for brush in brushes:
             key = (brush[scene.AXES], brush.texture.image.size[0])
             groups.setdefault(key, []).append(brush[scene.SOURCE])
-        steps = [["blender-library", *sources, "--in-axes", axes, "--resolution", str(size), "--out", str(out),
-                  *catalog]
+        steps = [cli("blender-library", *sources, in_axes=axes, resolution=size, out=out, catalog=self.catalog or None)
                  for (axes, size), sources in sorted(groups.items())]
         folder = new_folder("library")
         return Run(f"library {out.name}", folder, steps, self.bl_label, labels(self), {"kind": "library"})
-
-
-def finish_library(run: Run, made: dict) -> None:
-    shutil.rmtree(run.folder, ignore_errors=True)  # its work is in the library
-
-
-FINISHES = {"brush": finish_brush, "import": finish_import, "library": finish_library}
-
-
-def latest(state: str | None = None):
-    return next((run for run in reversed(known_runs()) if state is None or run.state == state), None)
-
-
-def chosen(folder: str, state: str):
-    """The run in RUNS/``folder`` (the latest in ``state`` when no folder is named)."""
-    if not folder:
-        return latest(state)
-    return next((run for run in known_runs() if run.folder.name == folder and run.state == state), None)
 
 
 class OnARun:

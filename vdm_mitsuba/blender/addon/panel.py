@@ -1,9 +1,9 @@
 """3D View > Sidebar > VDM, in Object, Sculpt and Edit Mode: the five ways to a brush, and the runs."""
 import bpy
 
-from . import operators, settings
+from . import settings
 from .folders import preferences
-from .runs import INTERRUPTED, RUNNING
+from .runs import INTERRUPTED, RUNNING, known_runs
 
 
 def fields(box, options, *keys):
@@ -42,7 +42,7 @@ class VDM_MITSUBA_PT_panel(bpy.types.Panel):
                 box.label(text=line)
         box.prop(options, "prompt", text="")
         box.label(text=options.weights or "Weights: word+ = 1.1, word++ = 1.21, (words)1.3")
-        fields(box, options, *settings.GENERATE_FLAGS, "init_from_sculpt")  # the options generate is given
+        fields(box, options, *settings.GENERATE_OPTIONS, "init_from_sculpt")  # the options generate is given
         obj = context.active_object
         if obj is not None and obj.type == "MESH":
             box.prop_search(options, "mask_group", obj, "vertex_groups")
@@ -57,7 +57,7 @@ class VDM_MITSUBA_PT_panel(bpy.types.Panel):
         save = box.operator("vdm_mitsuba.save_library")
         save.filename, save.catalog = options.library_file, options.catalog
 
-        runs = operators.known_runs()
+        runs = known_runs()
         # the runs going on or stopped (this session's or an earlier one's), and the latest whatever it became
         shown = [run for run in runs if run.state in (RUNNING, INTERRUPTED) or run is runs[-1]]
         for run in shown:

@@ -1,4 +1,6 @@
-"""Background runs of the vdm-mitsuba CLI, polled from Blender's main thread; no bpy here.
+"""Background runs of the vdm-mitsuba CLI, polled from Blender's main thread: a run (``Run``,
+which uses no bpy), and this Blender's list of them with the timer that moves them on (the end of
+this file).
 
 A run is a folder of its own and a list of CLI commands run one after the other in a subprocess
 (``fit``, then ``generate --init``, then ``export``, say): Blender's own Python
@@ -32,6 +34,10 @@ import sys
 import time
 from pathlib import Path
 
+import bpy
+
+from .folders import preferences, runs_folder
+from .scene import finish
 from .wording import Words, by_label
 
 BUILT_JSON = Path(__file__).with_name("built.json")  # written by vdm-mitsuba blender-extension
@@ -40,6 +46,23 @@ RECORD, ERRORS, LOG = "run.json", "error.json", "log.txt"
 RUNNING, INTERRUPTED, DONE, FAILED = "running", "interrupted", "done", "failed"  # as a status file says them
 # What run.json keeps of a run.
 KEPT = ("name", "title", "labels", "steps", "step", "state", "message", "finish", "created")
+
+
+def cli(command: str, *arguments, **options) -> list:
+    """A command line of the CLI: ``command``, its ``arguments``, then each option by keyword under
+    the flag built.json names (True: the flag alone; a list: its items after it; None: left out)."""
+    flags, line = BUILT["flags"][command], [command, *map(str, arguments)]
+    for keyword, value in options.items():
+        if value is None or value is False:
+            continue
+        values = [] if value is True else list(value) if isinstance(value, list | tuple) else [value]
+        line += [flags[keyword], *map(str, values)]
+    return line
+
+
+def flag(command: str, keyword: str) -> str:
+    """The flag of ``command``'s option ``keyword`` ('' names the CLI's own), as built.json has it."""
+    return BUILT["flags"][command][keyword]
 
 
 class NoGuidance(FileNotFoundError):
@@ -62,7 +85,7 @@ def command_line(step: list, guidance: str, errors: Path) -> tuple[list, dict]:
     vdm-mitsuba of an environment with vdm-mitsuba[text] (NoGuidance if none is set), the others
     through Blender's own Python on the extension's wheels, which find Blender's numpy and nothing
     of the user's site-packages."""
-    options = ["--error-json", str(errors), *step]
+    options = [flag("", "error_json"), str(errors), *step]
     if step[0] in BUILT["text_commands"]:
         if not guidance:
             raise NoGuidance(errno.ENOENT, "no text guidance environment is set", "")
@@ -155,7 +178,8 @@ class Run:
     def output(self, step: int | None = None) -> Path | None:
         """The --out file of command ``step`` (default the current one)."""
         args = self.steps[self.step if step is None else step]
-        return self.folder / args[args.index("--out") + 1] if "--out" in args else None
+        out = BUILT["flags"][args[0]].get("out")  # prompt-weights has none
+        return self.folder / args[args.index(out) + 1] if out in args else None
 
     def status(self, step: int | None = None) -> dict | None:
         """The status file of command ``step`` (default the current one), if it writes one."""
@@ -306,10 +330,11 @@ class Run:
     def resume(self, guidance: str) -> "Run":
         """Runs the stopped command again, with --resume when its checkpoint is there, then the commands after it."""
         args = self.steps[self.step]
-        if "--resume" in args:
-            args.remove("--resume")
-        if self.checkpoint() is not None:
-            args.append("--resume")
+        resume = BUILT["flags"][args[0]].get("resume")
+        if resume in args:
+            args.remove(resume)
+        if resume is not None and self.checkpoint() is not None:
+            args.append(resume)
         return self.start(guidance)
 
     def clear(self) -> None:
@@ -350,3 +375,59 @@ def load_runs(folder: Path) -> list:
         except (OSError, ValueError, KeyError):
             continue  # a record half gone: not a run to offer
     return sorted(found, key=lambda run: run.created)
+
+
+# --- this Blender's runs, and the timer that moves them on ------------------------------------
+
+RUNS = []  # every run of the runs folder, this session's and earlier ones, oldest first
+LOADED = []  # the runs folder RUNS were read from
+
+
+def guidance() -> str:
+    """The text guidance's vdm-mitsuba that Preferences name, as an absolute path; '' for none."""
+    chosen_path = preferences().guidance
+    return bpy.path.abspath(chosen_path) if chosen_path else ""
+
+
+def known_runs() -> list:
+    """RUNS, read from the runs folder the first time it is asked for (a Blender started again
+    finds the runs its last session left: running, stopped, done)."""
+    folder = runs_folder()
+    if LOADED != [folder]:
+        RUNS[:] = load_runs(folder)
+        LOADED[:] = [folder]
+        for run in RUNS:  # one still going may have commands left to start
+            run.guidance = guidance()
+        if any(run.state == RUNNING for run in RUNS):
+            watch()
+    return RUNS
+
+
+def watch() -> None:
+    """Starts the timer, unless it runs."""
+    if not bpy.app.timers.is_registered(poll_runs):
+        bpy.app.timers.register(poll_runs, first_interval=0.5)
+
+
+def poll_runs():
+    """Moves every running run on; a timer while any runs (Blender calls it; tests call it themselves)."""
+    running = [run for run in known_runs() if run.poll(finish)]
+    for window in bpy.context.window_manager.windows:
+        for area in window.screen.areas:
+            if area.type in ("VIEW_3D", "STATUSBAR"):
+                area.tag_redraw()
+    workspace = bpy.context.workspace
+    if workspace is not None:
+        workspace.status_text_set(running[-1].line() if running else None)
+    return 0.5 if running else None
+
+
+def latest(state: str | None = None):
+    return next((run for run in reversed(known_runs()) if state is None or run.state == state), None)
+
+
+def chosen(folder: str, state: str):
+    """The run in RUNS/``folder`` (the latest in ``state`` when no folder is named)."""
+    if not folder:
+        return latest(state)
+    return next((run for run in known_runs() if run.folder.name == folder and run.state == state), None)

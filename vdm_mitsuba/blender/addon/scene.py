@@ -8,6 +8,7 @@ transform (``apply_modifiers``, world coordinates) and writes UVs as ``s t``, Z 
 mode, and a brush asset of the open file is activated with ``brush.asset_activate``.
 """
 import contextlib
+import shutil
 
 import bpy
 import numpy as np
@@ -150,3 +151,34 @@ def add_brush(context, name: str, exr, description: str, source, in_axes: str, s
 def vdm_brushes():
     """The open file's own brushes made by this add-on, with the EXRs they came from."""
     return [b for b in bpy.data.brushes if b.library is None and SOURCE in b]
+
+
+# --- what a run makes in the open file when its last command has succeeded --------------------
+
+
+def finish(run) -> None:
+    """What ``run`` (runs.Run) makes, by the kind its record names: a brush, imported brushes, or
+    nothing here (a library is written where it was asked for)."""
+    FINISHES[run.finish["kind"]](run, run.finish)
+
+
+def finish_brush(run, made: dict) -> None:
+    """The brush from what export wrote (RUN/NAME_blender.exr)."""
+    source = run.folder / made["exr"]
+    add_brush(bpy.context, made["name"], source.with_name(source.stem + "_blender.exr"), made["description"],
+              source, made["in_axes"], bpy.data.objects.get(made["sculpt"]) if made["sculpt"] else None)
+
+
+def finish_import(run, made: dict) -> None:
+    for k, (path, name) in enumerate(zip(made["sources"], made["names"], strict=True)):
+        active = bpy.context.active_object
+        add_brush(bpy.context, name, run.folder / f"{k}_blender.exr",
+                  f"VDM brush imported by vdm-mitsuba from {path} (channels {made['in_axes']}).", path,
+                  made["in_axes"], active if active is not None and active.type == "MESH" else None)
+
+
+def finish_library(run, made: dict) -> None:
+    shutil.rmtree(run.folder, ignore_errors=True)  # its work is in the library
+
+
+FINISHES = {"brush": finish_brush, "import": finish_import, "library": finish_library}

@@ -10,14 +10,18 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 from .runs import BUILT, BUILT_JSON
 from .weights import check_prompt
 
-AXES = [("blender", "Blender", "R = brush X, G = Y, B = normal (Blender's VDM Brush Baker)"),
-        ("text2vdm", "Text2VDM release", "the authors' released EXRs (normal in G)"),
-        ("3dcoat", "3D-Coat", "3D-Coat's 32-bit EXRs (Blender's axes)")]
-MASK_RATIOS = [("0.5", "Surface details (0.5)", "the mask holds for half the iterations (the paper's surface details)"),
-               ("1", "Geometric structures (1)", "the mask holds throughout (the paper's geometric structures)")]
-# generate's flags of the options below: the run options', and the run folder's --snapshot-every
-GENERATE_FLAGS = {option["keyword"]: option["flag"]
-                  for option in [*(BUILT or {}).get("options", ()), *([BUILT["snapshot_every"]] if BUILT else [])]}
+# The channel presets an EXR is read in (export's --in-axes, built.json's), with their names here.
+AXES_NAMES = {"blender": ("Blender", "R = brush X, G = Y, B = normal (Blender's VDM Brush Baker)"),
+              "text2vdm": ("Text2VDM release", "the authors' released EXRs (normal in G)"),
+              "3dcoat": ("3D-Coat", "3D-Coat's 32-bit EXRs (Blender's axes)")}
+AXES = [(preset, *AXES_NAMES.get(preset, (preset, preset))) for preset in (BUILT or {}).get("in_axes", ())]
+# The paper's mask-ratio presets (vdm_mitsuba.config.MASK_RATIOS, carried by built.json)
+MASK_RATIOS = [(f"{ratio:g}", f"{name.capitalize()} ({ratio:g})",
+                f"the mask holds for {'all' if ratio == 1 else f'{ratio:.0%} of'} the iterations (the paper's {name})")
+               for name, ratio in (BUILT or {}).get("mask_ratios", {}).items()]
+# generate's options below, by keyword: the run options', and the run folder's snapshot interval
+GENERATE_OPTIONS = [option["keyword"] for option in [*(BUILT or {}).get("options", ()),
+                                                     *([BUILT["snapshot_every"]] if BUILT else [])]]
 
 
 def run_option_property(option: dict, update=None, **more):
@@ -58,14 +62,9 @@ def text_options(update=None) -> dict:
     }
 
 
-def generate_flags(options) -> list:
-    """The generate flags of ``options`` (an operator or the panel's settings)."""
-    flags = []
-    for key, flag in GENERATE_FLAGS.items():
-        value = getattr(options, key)
-        if value != "":
-            flags += [flag, str(value)]
-    return flags
+def generate_options(options) -> dict:
+    """generate's options of ``options`` (an operator or the panel's settings) by keyword, those left empty out."""
+    return {key: getattr(options, key) for key in GENERATE_OPTIONS if getattr(options, key) != ""}
 
 
 def copy_options(source, target) -> None:
@@ -82,8 +81,8 @@ GUIDANCE_STEPS = ("Brush from Text needs the text guidance, which the extension 
 GUIDANCE_GPU = {
     "win32": "Windows: torch's CUDA build and an NVIDIA driver 535+ (Device cuda); the file is "
              "ENV\\Scripts\\vdm-mitsuba.exe",
-    "darwin": "macOS: Apple Silicon runs Stable Diffusion on the CPU here (Device cpu); Mitsuba needs "
-              "Homebrew's LLVM (brew install llvm); the file is ENV/bin/vdm-mitsuba",
+    "darwin": "macOS: Apple Silicon runs Stable Diffusion on its GPU (Device mps, fp32) with PyPI's torch; Mitsuba "
+              "needs Homebrew's LLVM (brew install llvm); the file is ENV/bin/vdm-mitsuba",
     "linux": "Linux: torch's CUDA build and an NVIDIA driver 535+ (Device cuda); the file is ENV/bin/vdm-mitsuba",
 }
 

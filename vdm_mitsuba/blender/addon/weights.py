@@ -6,7 +6,7 @@ import shutil
 import bpy
 
 from .folders import labels, new_folder, preferences
-from .runs import Run
+from .runs import Run, cli
 
 
 def check_prompt(settings_group):
@@ -19,7 +19,7 @@ def check_prompt(settings_group):
         settings_group.weights = "Weights: set the text guidance in Preferences (below)"
         return
     folder = new_folder("weights")
-    run = Run("weights", folder, [["prompt-weights", prompt, "--guidance", settings_group.guidance]],
+    run = Run("weights", folder, [cli("prompt-weights", prompt, guidance=settings_group.guidance)],
               "Weights", labels(settings_group))
     try:
         run.start(bpy.path.abspath(preferences().guidance))
