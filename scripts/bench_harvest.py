@@ -38,9 +38,9 @@ from shapes import gaussian_lobe, l_shape, leaning_bump
 
 import vdm_mitsuba as vm
 
-# The round trip needs Blender's dab and the distance measure, which the API's brushes reach only through files.
-from vdm_mitsuba.fitting.pick import screen_axes
-from vdm_mitsuba.meshes import symmetric_surface_distance, write_ply
+# The sculpt needs Blender's dab; the round trip is harvest's own measure (its index's).
+from vdm_mitsuba.fitting.harvest import round_trip
+from vdm_mitsuba.meshes import write_ply
 from vdm_mitsuba.stamp import Dab, stamp
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -57,17 +57,6 @@ def dabs(resolution: int = 256) -> list:
             ("bump", leaning_bump(resolution, lean=0.5, height=0.5), down(0.0), 0.45),
             ("lobe", gaussian_lobe(resolution, width=0.3, lean=0.3, height=0.6), down(2.1), 0.4),
             ("ell", l_shape(resolution), down(4.2), 0.4)]
-
-
-def round_trip(rest, faces, sculpt, harvested) -> dict:
-    """The brush stamped where it was found on the host at rest, against the sculpt, within its radius."""
-    brush, detail = harvested.brush, harvested.detail
-    axes = screen_axes(brush.config.pick.view, brush.config.pick.up_axis, brush.info["axes"][2])[1:]
-    back, _ = stamp(rest, faces, brush.vdm, [Dab(detail.at, detail.radius)], axes)
-    near = np.linalg.norm(rest - detail.at, axis=1) < detail.radius
-    moved = [near & (np.abs(mesh - rest).max(axis=1) > 0) for mesh in (back, sculpt)]
-    found = symmetric_surface_distance((back, faces), (sculpt, faces), *moved)
-    return {"mean": found["mean"] / detail.radius, "max": found["max"] / detail.radius}
 
 
 def command_seconds(sculpt: Path, base: Path | None, resolution: int, out: Path) -> float:
@@ -104,7 +93,7 @@ def main() -> int:
                 nearest = min(details, key=lambda d: np.linalg.norm(np.subtract(h.detail.at, d[2])))
                 rows.append({"name": h.detail.name, "dab": nearest[0], "radius": h.detail.radius,
                              "off": float(np.linalg.norm(np.subtract(h.detail.at, nearest[2]))) / nearest[3],
-                             "round_trip": round_trip(rest, faces, sculpt, h)})
+                             "round_trip": round_trip(rest, faces, sculpt, h)})  # the round trip harvest's index has
             run = {"seconds": seconds, "brushes": rows}
             if not args.skip_command:
                 run["command"] = command_seconds(folder / "cap.ply", base, args.resolution, folder / how.split()[0])
@@ -119,8 +108,8 @@ def main() -> int:
         print(f"  {how}: {len(run['brushes'])} brushes, vm.harvest {run['seconds']:.1f} s{command}")
         for row in run["brushes"]:
             trip = row["round_trip"]
-            print(f"    {row['name']} ({row['dab']}): radius {row['radius']:.3f}, centre {row['off']:.3f} radii off the "
-                  f"dab's; stamped back {trip['mean']:.4f} / {trip['max']:.4f} radii")
+            print(f"    {row['name']} ({row['dab']}): radius {row['radius']:.3f}, centre {row['off']:.3f} radii off "
+                  f"the dab's; stamped back {trip['mean']:.4f} / {trip['max']:.4f} radii")
     return 0
 
 

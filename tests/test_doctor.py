@@ -17,9 +17,10 @@ from vdm_mitsuba.guidance import defaults
 from vdm_mitsuba.guidance.defaults import DEFAULT_MODEL
 
 ITEMS = ["LLVM (Dr.Jit's llvm backend)", "Mitsuba llvm_ad_rgb (--device cpu)", "Mitsuba cuda_ad_rgb (--device cuda)",
-         "diffusion model (generate)", "CLIP model (eval)", "Blender (blender-library, the extension)",
-         "Ray (batch --ray)", "Chromium (the studio's browser tests)", "disk (Hugging Face cache)",
-         "meshes (pick, fit's bakes, stamp, previews)"]
+         "diffusion model (generate)", "CLIP model (eval)",
+         "Blender (blender-library, harvest's library, the extension)", "Ray (batch --ray)",
+         "Chromium (the studio's browser tests)", "disk (Hugging Face cache)",
+         "meshes (pick, harvest, fit's bakes, stamp, previews)"]
 
 
 def doctor(tmp_path: Path, *flags, **env) -> subprocess.CompletedProcess:

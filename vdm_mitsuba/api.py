@@ -217,8 +217,8 @@ def harvest(mesh=None, *, config=None, out=None, say=None, **options) -> list:
              the command's flags.  config: a TOML path or dict with a [harvest] table.
     out    : a new (or empty) folder to write NAME.exr / .toml / .png per brush, the contact
              sheet, the index and the Blender library into; None writes nothing.  say: called
-             with one line per brush as it is written, or the one line that no detail was
-             found (default: nothing).
+             with one line per brush as it is written, one per detail whose pick is refused
+             (left out), or the one line that no detail was found (default: nothing).
     A sculpt with no detail gives []; bad input raises InputError, nothing written.
     """
     from .fitting.harvest import check_folder, harvest_brushes, read_sculpt, threshold_words, write_folder
@@ -238,7 +238,7 @@ def harvest(mesh=None, *, config=None, out=None, say=None, **options) -> list:
     inputs = read_sculpt(run_config.harvest, given)
     stem = Path(run_config.harvest.mesh).stem or "sculpt"
     say = say or (lambda line: None)
-    harvested, threshold = harvest_brushes(inputs, run_config.harvest, stem)
+    harvested, threshold = harvest_brushes(inputs, run_config.harvest, stem, say)
     if not harvested:
         say(threshold_words(run_config.harvest, threshold))
     elif out is not None:

@@ -80,7 +80,8 @@ def mitsuba_cuda(item: str) -> Finding:
 
 
 def meshes(item: str) -> Finding:
-    """What reads, maps and bakes meshes (pick, fit's bakes, stamp, previews): PyVista, libigl, SciPy."""
+    """What reads, maps and bakes meshes (pick, harvest, fit's bakes, stamp, previews): PyVista, libigl,
+    SciPy."""
     from importlib.metadata import version
 
     import igl  # noqa: F401 (imported to find it broken here rather than in a run)
@@ -184,11 +185,11 @@ CHECKS = (
     ("Mitsuba cuda_ad_rgb (--device cuda)", mitsuba_cuda),
     ("diffusion model (generate)", diffusion_model),
     ("CLIP model (eval)", clip_model),
-    ("Blender (blender-library, the extension)", blender),
+    ("Blender (blender-library, harvest's library, the extension)", blender),
     ("Ray (batch --ray)", ray),
     ("Chromium (the studio's browser tests)", chromium),
     ("disk (Hugging Face cache)", disk),
-    ("meshes (pick, fit's bakes, stamp, previews)", meshes),
+    ("meshes (pick, harvest, fit's bakes, stamp, previews)", meshes),
 )
 
 

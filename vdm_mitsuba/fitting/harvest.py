@@ -117,13 +117,13 @@ def find_details(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[
         footprints = merged([members for members in footprints if len(members) >= CORE], host, normals)
     found = []
     for members in footprints:
-        at, radius, normal = footprint_circle(host[members], normals[members], host, normals)
+        at, radius, normal = footprint_circle(host[members], normals[members])
         if mesh.rest is None:  # the footprint's normal is the detail's: the host's is its surroundings'
             around = np.sqrt(((host - at) ** 2).sum(axis=1)) / radius
             band = (around >= SKIRT) & (around <= 2 * SKIRT) & (normals @ normal > 0)
             if band.any():
                 facing = normals[band].sum(axis=0)
-                at, radius, normal = footprint_circle(host[members], normals[members], host, normals,
+                at, radius, normal = footprint_circle(host[members], normals[members],
                                                       facing / np.linalg.norm(facing))
             at, height = on_host(mesh, members, at, radius, normal)
         else:
@@ -137,12 +137,11 @@ def find_details(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[
              for k, (radius, at, height, count) in enumerate(found)], threshold, mesh)
 
 
-def footprint_circle(points: np.ndarray, normals: np.ndarray, host: np.ndarray, host_normals: np.ndarray,
-                     normal: np.ndarray | None = None):
-    """(at (3,), radius) of a footprint's brush: ``points`` (P, 3) its vertices at rest, ``normals``
-    (P, 3) theirs; the circle enclosing them in the plane of their area normal (Badoiu and
-    Clarkson's iteration, within 1 %), its middle lifted onto the host at rest (the ``host`` (V, 3)
-    vertex nearest it along that normal), the radius MARGIN x the circle's."""
+def footprint_circle(points: np.ndarray, normals: np.ndarray, normal: np.ndarray | None = None):
+    """(at (3,), radius, normal (3,)) of a footprint's brush: ``points`` (P, 3) its vertices (at rest
+    when the base is known), ``normals`` (P, 3) theirs; the circle enclosing them in the plane of
+    ``normal`` (default: their area normal) by Badoiu and Clarkson's iteration (within 1 %), its
+    middle lifted along the normal to the point nearest it across, the radius MARGIN x the circle's."""
     if normal is None:
         normal = area_normal(points, normals, points.mean(axis=0), np.inf)
     if normal is None:
@@ -153,12 +152,11 @@ def footprint_circle(points: np.ndarray, normals: np.ndarray, host: np.ndarray, 
     for step in range(1, 200):  # towards the farthest point by 1 / (step + 1): the enclosing circle's middle
         far = flat[np.argmax(((flat - middle) ** 2).sum(axis=1))]
         middle = middle + (far - middle) / (step + 1)
-    radius = float(np.sqrt(((flat - middle) ** 2).sum(axis=1).max()))
-    offsets = host @ plane.T - middle
-    across = (offsets ** 2).sum(axis=1) + 1e3 * np.maximum(0.0, -(host_normals @ normal)) ** 2
-    nearest = int(np.argmin(across))
-    at = middle @ plane + normal * float(host[nearest] @ normal)
-    return at, MARGIN * radius, normal
+    across = ((flat - middle) ** 2).sum(axis=1)
+    facing = normals @ normal > 0  # not an overhang's underside
+    nearest = int(np.argmin(np.where(facing, across, np.inf))) if facing.any() else int(np.argmin(across))
+    at = middle @ plane + normal * float(points[nearest] @ normal)
+    return at, MARGIN * float(np.sqrt(across.max())), normal
 
 
 def curved_pieces(mesh: Sculpt, largest: float) -> tuple[np.ndarray, np.ndarray, float]:
@@ -188,20 +186,22 @@ def curved_pieces(mesh: Sculpt, largest: float) -> tuple[np.ndarray, np.ndarray,
 def merged(footprints: list, host: np.ndarray, normals: np.ndarray) -> list:
     """The footprints with those whose enclosing circles overlap joined, until none do (a detail's top
     and the hollow round its foot; two details whose cores are apart stay two)."""
-    while True:
-        circles = [footprint_circle(host[members], normals[members], host, normals) for members in footprints]
-        for i in range(len(footprints)):
-            for j in range(i):
-                (a, ra, _), (b, rb, _) = circles[i], circles[j]
-                if np.linalg.norm(a - b) < (ra + rb) / MARGIN:
-                    footprints[j] = np.union1d(footprints[j], footprints[i])
-                    del footprints[i]
-                    break
-            else:
-                continue
-            break
-        else:
-            return footprints
+    footprints = list(footprints)
+    circles = [footprint_circle(host[members], normals[members]) for members in footprints]
+    k = 0
+    while k < len(footprints):
+        (a, ra, _) = circles[k]
+        other = next((j for j in range(len(footprints)) if j != k
+                      and np.linalg.norm(a - circles[j][0]) < (ra + circles[j][1]) / MARGIN), None)
+        if other is None:
+            k += 1
+            continue
+        low, high = sorted((k, other))
+        joined = np.union1d(footprints[low], footprints.pop(high))
+        circles.pop(high)
+        footprints[low], circles[low] = joined, footprint_circle(host[joined], normals[joined])
+        k = 0  # the joined circle is larger: checked again against every other
+    return footprints
 
 
 def on_host(mesh: Sculpt, members: np.ndarray, at: np.ndarray, radius: float, normal: np.ndarray):
@@ -250,12 +250,18 @@ def _named_radius(err: InputError) -> float | None:
     return next((float(h.value) for h in err.hints if h.keyword == "radius"), None)
 
 
-def harvest_brushes(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[list, float]:
-    """(every detail's ``Harvested``, the threshold in mesh units); nothing written."""
+def harvest_brushes(inputs: PickInputs, config: HarvestConfig, stem: str, say=print) -> tuple[list, float]:
+    """(every detail's ``Harvested``, the threshold in mesh units); nothing written. A detail whose
+    pick is refused is left out, ``say`` given the line why."""
     details, threshold, _ = find_details(inputs, config, stem)
     harvested = []
     for detail in details:
-        brush, radius = pick_detail(inputs, config, detail)
+        try:
+            brush, radius = pick_detail(inputs, config, detail)
+        except InputError as err:  # that detail's pick is refused (a fold, no band): the others stand
+            say(f"left out the detail at ({', '.join(f'{c:.4g}' for c in detail.at)}), radius {detail.radius:.4g}: "
+                f"{err}")
+            continue
         harvested.append(Harvested(detail._replace(radius=radius), brush))
     harvested.sort(key=lambda item: -item.detail.radius)  # numbered by the radius picked, which pick may grow
     return [Harvested(item.detail._replace(name=f"{stem}_{k + 1:02d}"), item.brush)
@@ -269,21 +275,20 @@ def threshold_words(config: HarvestConfig, threshold: float):
     return f"{config.mesh or 'the sculpt'}: no detail {how} with a height of at least {DETAIL:g} of its radius; " \
            "nothing written"
 
-def round_trip(inputs: PickInputs, harvested: Harvested) -> dict | None:
-    """The brush stamped where it was found on the base, against the sculpt: the symmetric surface
-    distance (mean, max; radii) over the vertices either moves; None without the base."""
+def round_trip(rest: np.ndarray, faces: np.ndarray, sculpt: np.ndarray, harvested: Harvested) -> dict:
+    """The brush stamped where it was found (centre, radius, view) on the host at ``rest`` (V, 3),
+    against the ``sculpt`` (V, 3) (``faces`` (F, 3) over both): the symmetric surface distance
+    (mean, max; radii of the brush) over the vertices within its radius that either moves (another
+    detail's lie outside it)."""
     from ..meshes import symmetric_surface_distance
     from ..stamp import Dab, stamp
     from .pick import screen_axes
 
-    if inputs.base is None:
-        return None
     brush, detail = harvested.brush, harvested.detail
-    rest, faces = np.asarray(inputs.base.vertices, np.float64), inputs.base.faces
-    sculpt = np.asarray(inputs.mesh.vertices, np.float64)
+    rest, sculpt = np.asarray(rest, np.float64), np.asarray(sculpt, np.float64)
     axes = screen_axes(brush.config.pick.view, brush.config.pick.up_axis, brush.info["axes"][2])[1:]
     back, _ = stamp(rest, faces, brush.vdm, [Dab(detail.at, detail.radius)], axes)
-    near = np.sqrt(((rest - detail.at) ** 2).sum(axis=1)) < detail.radius  # not another detail's
+    near = np.sqrt(((rest - detail.at) ** 2).sum(axis=1)) < detail.radius
     moved = [near & (np.sqrt(((mesh - rest) ** 2).sum(axis=1)) > 0) for mesh in (back, sculpt)]
     found = symmetric_surface_distance((back, faces), (sculpt, faces), *moved)
     return {"mean": found["mean"] / detail.radius, "max": found["max"] / detail.radius}
@@ -326,7 +331,8 @@ def write_folder(harvested: list, inputs: PickInputs, config: HarvestConfig, out
         for item in harvested:
             detail, brush = item
             save_pick(brush, RunFolder(partial / f"{detail.name}.exr"))
-            trip = round_trip(inputs, item)
+            trip = None if inputs.base is None else round_trip(inputs.base.vertices, inputs.base.faces,
+                                                               inputs.mesh.vertices, item)
             rows.append({"name": detail.name, "at": list(detail.at), "radius": detail.radius,
                          "height": detail.height, "view": brush.config.pick.view,
                          "distance": brush.info["distance"], "round_trip": trip})
