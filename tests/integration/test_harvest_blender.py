@@ -128,7 +128,8 @@ def vdm_distance(vdm: np.ndarray, reference: np.ndarray) -> dict:
                                       region, region)
 
 
-@pytest.mark.parametrize("stem", ["sphere_details", "sphere_details_decimated"])
+# decimated, slow: test_pick_blender.py holds pick on Blender's decimated sculpts to the same bounds
+@pytest.mark.parametrize("stem", ["sphere_details", pytest.param("sphere_details_decimated", marks=pytest.mark.slow)])
 def test_a_detail_dabbed_at_radius_0_8_is_picked_at_0_8(sculpts, stem):
     """The issue's cases: pick at the dab's own centre and radius (0.8), with the host estimated,
     on the sculpt and on it decimated: the dabbed VDM within mean 0.003, max 0.02 radii."""
@@ -160,6 +161,7 @@ def test_the_command_writes_the_library_and_each_toml_remakes_its_brush(sculpts,
     assert again.read_bytes() == (out / "cylinder_details_02.exr").read_bytes()
 
 
+@pytest.mark.slow  # tests/test_pick.py says the crossing on stamp's sculpts (stamp is Blender's dab)
 def test_a_radius_whose_ring_crosses_the_detail_is_said_with_the_radius_to_use(sculpts):
     """The bump dabbed at 0.8 (its footprint 0.56: the VDM is zero past 0.7 of its radius) picked
     at 0.4 with the host estimated: the crossing said, with the smallest radius whose ring stays at

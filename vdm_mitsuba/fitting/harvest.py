@@ -336,7 +336,8 @@ def write_folder(harvested: list, inputs: PickInputs, config: HarvestConfig, out
             rows.append({"name": detail.name, "at": list(detail.at), "radius": detail.radius,
                          "height": detail.height, "view": brush.config.pick.view,
                          "distance": brush.info["distance"], "round_trip": trip})
-            sheets.append(Brush(resample(brush.vdm, min(brush.resolution, PICK_PREVIEW))).preview(views=1)[None])
+            small = Brush(resample(brush.vdm, min(brush.resolution, PICK_PREVIEW)))
+            sheets.append(small.preview(views=1, columns=1)[None])
             trip_words = "" if trip is None else (f"; stamped back where found, {trip['mean']:.4f} / "
                                                   f"{trip['max']:.4f} radii from the sculpt")
             say(f"wrote {out / detail.name}.exr, .toml and .png: at ({', '.join(f'{c:.4g}' for c in detail.at)}), "
