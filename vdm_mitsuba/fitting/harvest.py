@@ -254,15 +254,20 @@ def harvest_brushes(inputs: PickInputs, config: HarvestConfig, stem: str, say=pr
     """(every detail's ``Harvested``, the threshold in mesh units); nothing written. A detail whose
     pick is refused is left out, ``say`` given the line why."""
     details, threshold, _ = find_details(inputs, config, stem)
-    harvested = []
+    harvested, refused = [], []
     for detail in details:
         try:
             brush, radius = pick_detail(inputs, config, detail)
         except InputError as err:  # that detail's pick is refused (a fold, no band): the others stand
-            say(f"left out the detail at ({', '.join(f'{c:.4g}' for c in detail.at)}), radius {detail.radius:.4g}: "
-                f"{err}")
+            refused.append(f"the detail at ({', '.join(f'{c:.4g}' for c in detail.at)}), radius {detail.radius:.4g}: "
+                           f"{err}")
             continue
         harvested.append(Harvested(detail._replace(radius=radius), brush))
+    if refused and not harvested:  # a closed mesh whose details leave no band round them, say
+        raise InputError(f"{config.mesh or 'the sculpt'}: none of the {len(refused)} details found could be picked "
+                         f"({refused[0]})", "mesh")
+    for line in refused:
+        say(f"left out {line}")
     harvested.sort(key=lambda item: -item.detail.radius)  # numbered by the radius picked, which pick may grow
     return [Harvested(item.detail._replace(name=f"{stem}_{k + 1:02d}"), item.brush)
             for k, item in enumerate(harvested)], threshold
