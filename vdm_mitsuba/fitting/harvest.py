@@ -27,10 +27,10 @@ import numpy as np
 
 from ..config import HarvestConfig, PickConfig, RunConfig
 from ..errors import InputError
-from ..meshes import connected_pieces, weld
+from ..meshes import connected_pieces
 from ..stamp import area_normal, vertex_normals
 from ..wording import Words, named
-from .pick import PickInputs, auto_up, read_sculpt_and_base
+from .pick import PickInputs, Welded, auto_up, read_sculpt_and_base, weld_sculpt
 from .ring import tangent_frame
 
 LIFTED = 1e-5  # of the mesh's bounding diagonal: a vertex moved this far off the host is displaced
@@ -73,27 +73,30 @@ def read_sculpt(config: HarvestConfig, given: dict | None = None) -> PickInputs:
 
 
 class Sculpt(NamedTuple):
-    """The sculpt welded once for every detail: ``faces`` (F, 3) and polygon ``edges`` (E, 2) over
-    its welded vertices, ``sculpt`` (V, 3) their positions, ``rest`` (V, 3) the base's or None,
+    """The sculpt welded once for every detail and every pick (vdm_mitsuba.fitting.pick.Welded):
+    ``welded``, ``sculpt`` (V, 3) the welded positions, ``rest`` (V, 3) the base's or None,
     ``diagonal`` the bounding box's (mesh units)."""
 
-    faces: np.ndarray
-    edges: np.ndarray
+    welded: Welded
     sculpt: np.ndarray
     rest: np.ndarray | None
     diagonal: float
 
+    @property
+    def faces(self) -> np.ndarray:
+        return self.welded.faces
+
+    @property
+    def edges(self) -> np.ndarray:
+        return self.welded.edges
+
 
 def welded_sculpt(inputs: PickInputs) -> Sculpt:
-    """The sculpt welded as the mesh at rest is (pick's weld: VTK opens a mesh at its UV seams)."""
-    mesh, base = inputs.mesh, inputs.base
-    _, faces, welded = weld(*(mesh if base is None else base)[:2])
-    first = np.zeros(welded.max() + 1, np.int64)
-    first[welded[welded >= 0]] = np.flatnonzero(welded >= 0)
-    sculpt = np.asarray(mesh.vertices, np.float64)[first]
-    rest = None if base is None else np.asarray(base.vertices, np.float64)[first]
-    return Sculpt(faces, welded[mesh.edges], sculpt, rest,
-                  float(np.linalg.norm(sculpt.max(axis=0) - sculpt.min(axis=0))))
+    """The sculpt welded as the mesh at rest is (pick's weld, made once: its picks reuse it)."""
+    welded = weld_sculpt(inputs.mesh, inputs.base) if inputs.welded is None else inputs.welded
+    sculpt = np.asarray(inputs.mesh.vertices, np.float64)[welded.first]
+    rest = None if inputs.base is None else np.asarray(inputs.base.vertices, np.float64)[welded.first]
+    return Sculpt(welded, sculpt, rest, float(np.linalg.norm(sculpt.max(axis=0) - sculpt.min(axis=0))))
 
 
 def find_details(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[list, float, Sculpt]:
@@ -111,7 +114,7 @@ def find_details(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[
         displaced = lift > threshold
         pieces = connected_pieces(len(lift), mesh.edges, displaced)
         host = mesh.rest
-    normals = vertex_normals(host, mesh.faces)
+    normals = mesh.welded.normals if mesh.rest is None else vertex_normals(host, mesh.faces)
     footprints = [np.flatnonzero(pieces == label) for label in np.unique(pieces[displaced])]
     if mesh.rest is None:
         footprints = merged([members for members in footprints if len(members) >= CORE], host, normals)
@@ -174,7 +177,7 @@ def curved_pieces(mesh: Sculpt, largest: float) -> tuple[np.ndarray, np.ndarray,
     sides = mesh.sculpt[mesh.edges[:, 0]] - mesh.sculpt[mesh.edges[:, 1]]
     squares = np.bincount(mesh.edges.ravel(), np.repeat((sides ** 2).sum(axis=1), 2), len(degree))
     squares /= np.maximum(np.bincount(mesh.edges.ravel(), minlength=len(degree)), 1)
-    normals = vertex_normals(mesh.sculpt, mesh.faces)
+    normals = mesh.welded.normals
     curvature = 2 * np.abs((offset * normals).sum(axis=1)) / np.maximum(squares, 1e-30)
     for _ in range(2):  # each vertex halfway to its neighbours' mean, (deg k - L k) / deg
         curvature = (curvature + (degree * curvature - laplacian @ curvature) / np.maximum(degree, 1)) / 2
@@ -215,7 +218,7 @@ def on_host(mesh: Sculpt, members: np.ndarray, at: np.ndarray, radius: float, no
     frame = tangent_frame(normal)
     local = (mesh.sculpt - at) @ frame.T
     across = np.sqrt((local[:, :2] ** 2).sum(axis=1)) / radius
-    facing = vertex_normals(mesh.sculpt, mesh.faces) @ normal >= FACING  # not the far side of a closed mesh
+    facing = mesh.welded.normals @ normal >= FACING  # not the far side of a closed mesh
     band = every(np.flatnonzero((across >= SKIRT) & (across <= 2 * SKIRT) & facing), POINTS)
     if len(band) < 10:
         return at, float(local[members, 2].max())
@@ -253,7 +256,8 @@ def _named_radius(err: InputError) -> float | None:
 def harvest_brushes(inputs: PickInputs, config: HarvestConfig, stem: str, say=print) -> tuple[list, float]:
     """(every detail's ``Harvested``, the threshold in mesh units); nothing written. A detail whose
     pick is refused is left out, ``say`` given the line why."""
-    details, threshold, _ = find_details(inputs, config, stem)
+    details, threshold, mesh = find_details(inputs, config, stem)
+    inputs = inputs._replace(welded=mesh.welded)  # every pick of it reuses the weld, its border and normals
     harvested, refused = [], []
     for detail in details:
         try:

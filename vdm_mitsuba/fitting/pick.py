@@ -50,14 +50,43 @@ from .ring import CROSSED, MOVED, SETTLED, band_misfit, resting_scale
 AUTO_UP = {".obj": "Y"}
 
 
+class Welded(NamedTuple):
+    """The sculpt welded as the mesh at rest is (its seams coincide there: VTK opens a mesh at its
+    UV seams), made once for any number of picks of it (``weld_sculpt``).
+
+    faces : (F, 3) triangles over the welded vertices.  first : (W,) each welded vertex's first
+    file vertex.  edges : (E, 2) the file polygons' sides, welded.  border : (W,) bool the mesh's
+    own border.  normals : (W, 3) the sculpt's vertex normals (a band's, for the ring's check).
+    """
+
+    faces: np.ndarray
+    first: np.ndarray
+    edges: np.ndarray
+    border: np.ndarray
+    normals: np.ndarray
+
+
 class PickInputs(NamedTuple):
     """What a pick reads, checked (``read_inputs``): the sculpt, the base (or None), the selected
-    faces (file polygon indices, or None), and the up axis 'auto' stands for."""
+    faces (file polygon indices, or None), the up axis 'auto' stands for, and the sculpt welded
+    (None: welded by the pick; ``weld_sculpt`` once for many picks of one sculpt)."""
 
     mesh: MeshFile
     base: MeshFile | None
     faces: np.ndarray | None
     auto_up: str
+    welded: Welded | None = None
+
+
+def weld_sculpt(mesh: MeshFile, base: MeshFile | None) -> Welded:
+    """``mesh`` welded as ``base`` (or itself, without one) is."""
+    _, faces, welded = weld(*(mesh if base is None else base)[:2])
+    first = np.zeros(welded.max() + 1, np.int64)
+    first[welded[welded >= 0]] = np.flatnonzero(welded >= 0)
+    border = np.zeros(len(first), bool)
+    border[border_vertices(faces)] = True
+    normals = vertex_normals(np.asarray(mesh.vertices, np.float64)[first], faces)
+    return Welded(faces, first, welded[mesh.edges], border, normals)
 
 
 class Picked(NamedTuple):
@@ -297,10 +326,11 @@ def estimated_host(positions: np.ndarray, mesh_faces: np.ndarray, edges: np.ndar
 
 
 def check_ring(positions: np.ndarray, rest: np.ndarray | None, faces: np.ndarray, border: np.ndarray,
-               region: Region, config: PickConfig) -> None:
+               region: Region, config: PickConfig, normals: np.ndarray | None = None) -> None:
     """InputError when the region's ring is not at rest (vdm_mitsuba.fitting.ring): a radius whose
-    ring crosses the detail, said with the smallest radius whose ring stays at rest. A selection's
-    border is the artist's to choose, and is not checked."""
+    ring crosses the detail, said with the smallest radius whose ring stays at rest (``normals``
+    (V, 3) the sculpt's vertex normals, without the base). A selection's border is the artist's to
+    choose, and is not checked."""
     if config.faces:
         return
     if rest is not None:
@@ -313,7 +343,6 @@ def check_ring(positions: np.ndarray, rest: np.ndarray | None, faces: np.ndarray
         reach = float(np.sqrt((rest[np.isin(pieces, touched) & moved] ** 2).sum(axis=1)).max())
         scale, how = reach * (1 + SETTLED), f"the sculpt moved the base's vertices on it up to {reach:.3g} radii out"
     else:
-        normals = vertex_normals(positions, faces)
         band = band_of(positions, faces, region)
         misfit = band_misfit(positions[band], normals[band])
         if misfit <= CROSSED:
@@ -355,14 +384,10 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
     centre, radius = np.asarray(config.at, np.float64), float(config.radius)
     mesh, base = inputs.mesh, inputs.base
     # 1. welded as the mesh at rest is (its seams coincide there), positions in radii from the centre
-    _, faces, welded = weld(*(mesh if base is None else base)[:2])
-    first = np.zeros(welded.max() + 1, np.int64)
-    first[welded[welded >= 0]] = np.flatnonzero(welded >= 0)
+    welded = weld_sculpt(mesh, base) if inputs.welded is None else inputs.welded
+    faces, first, edges, border = welded.faces, welded.first, welded.edges, welded.border
     positions = (np.asarray(mesh.vertices, np.float64)[first] - centre) / radius
     rest = None if base is None else (np.asarray(base.vertices, np.float64)[first] - centre) / radius
-    edges = welded[mesh.edges]
-    border = np.zeros(len(first), bool)
-    border[border_vertices(faces)] = True
     # 2. the region
     reference = positions if rest is None else rest
     if inputs.faces is None:
@@ -383,7 +408,7 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
 
     if rest is None:
         host = estimated_host(positions, faces, edges, region, frame_of, fold,
-                              lambda: check_ring(positions, None, faces, border, region, config))
+                              lambda: check_ring(positions, None, faces, border, region, config, welded.normals))
     else:
         check_ring(positions, rest, faces, border, region, config)
         host = known_host(rest, faces, region, frame_of)
