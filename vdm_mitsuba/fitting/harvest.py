@@ -4,18 +4,20 @@ A detail is a connected piece of the surface standing off the host at rest. Each
 ``pick`` (vdm_mitsuba.fitting.pick), whose settings (``[pick]``: at, radius, view, angle) are
 the brush's TOML, so that ``pick --config NAME.toml`` remakes it byte for byte. In phases:
 
-1. read: the sculpt and the base (pick's reader and checks), welded once for every detail;
-2. the heights: with the base, each vertex's displacement |S - B|; without it, the vertices'
-   distance from a host at rest estimated at the --max-radius scale (``estimated_rest``);
-3. the details: the connected pieces of vertices standing off by more than LIFTED (their
-   footprints: pieces that touch are one), each kept when its height is at least DETAIL of its
-   radius and its radius within --min-radius .. --max-radius;
+1. read: the sculpt and the base (pick's reader and checks), welded once for every detail and
+   every pick (vdm_mitsuba.fitting.pick.Welded);
+2. what stands off the host: with the base, the vertices the sculpt moved more than LIFTED;
+   without it, those that curve more than a host at the --max-radius scale does (``curved_pieces``);
+3. the footprints: their connected pieces (pieces that touch are one), and pieces whose enclosing
+   circles overlap joined (a detail's top and the hollow round its foot; two details in one
+   brush's region); each a detail when its height is at least DETAIL of its radius and its radius
+   within --min-radius .. --max-radius;
 4. each footprint's brush: the centre on the host at rest under the middle of the footprint's
-   enclosing circle, seen along the host's area normal; the radius that circle's times MARGIN (a
+   enclosing circle, in the plane of the host's normal; the radius that circle's times MARGIN (a
    dab moves only the vertices within its radius, so the ring just past the footprint is at
-   rest; pick says when it is not, and the radius it names is taken); the view pick's auto one
-   (the numpad view looking most directly along the host normal), angle 0, so brush +Y is that
-   view's screen up turned onto the surface (stamp.brush_frame);
+   rest; pick says when it is not, and CLEAR x the radius it names is taken); the view pick's
+   auto one (the numpad view looking most directly along the host normal), angle 0, so brush +Y
+   is that view's screen up turned onto the surface (stamp.brush_frame);
 5. written per brush NAME.exr, NAME.toml, NAME.png (names: the sculpt's file stem and a number,
    largest first), and for the folder the library (STEM.blend, catalog STEM), a contact sheet and
    an index (index.json, index.md).
@@ -116,8 +118,8 @@ def find_details(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[
         host = mesh.rest
     normals = mesh.welded.normals if mesh.rest is None else vertex_normals(host, mesh.faces)
     footprints = [np.flatnonzero(pieces == label) for label in np.unique(pieces[displaced])]
-    if mesh.rest is None:
-        footprints = merged([members for members in footprints if len(members) >= CORE], host, normals)
+    least = CORE if mesh.rest is None else 1  # a moved vertex is the sculpt's; a curved one may be noise
+    footprints = merged([members for members in footprints if len(members) >= least], host, normals)
     found = []
     for members in footprints:
         at, radius, normal = footprint_circle(host[members], normals[members])
@@ -131,6 +133,8 @@ def find_details(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[
             at, height = on_host(mesh, members, at, radius, normal)
         else:
             height = float(lift[members].max())
+        if radius <= 0:  # a lone vertex moved: no surface to make a brush of
+            continue
         height /= radius
         if height < DETAIL or radius < config.min_radius or radius > largest:
             continue
