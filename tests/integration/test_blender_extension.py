@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from test_blender import blender_python
 
+from vdm_mitsuba import cli
 from vdm_mitsuba.blender.extension import PLATFORMS, SHARED, build_extension, built, panel_options
 from vdm_mitsuba.cli import main
 from vdm_mitsuba.diffusion import DEFAULT_MODEL, NEGATIVE_PROMPT
@@ -150,7 +151,7 @@ def test_zip_holds_the_add_on_and_what_it_shares_with_the_package(linux_zip):
             assert archive.read(name) == Path(module.__file__).read_bytes(), name
         assert set(SHARED.values()) == {"blender_assets.py", "naming.py", "wording.py"}
         described = json.loads(archive.read("built.json"))
-        assert described == built() and described["options"] == panel_options()
+        assert described == built(cli.build_parser()) and described["options"] == panel_options()
         assert (described["fit_resolution"]["min"], described["fit_resolution"]["max"]) == (8, None)
         assert described["snapshot_every"]["default"] == 500
         assert described["run_files"] == {"status": ".status.json", "stop": ".stop"}
@@ -478,7 +479,7 @@ def test_prompt_weights_and_extension_bad_input(tmp_path, capsys):
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1, err
     with pytest.raises(InputError) as raised:  # from Python, named by its keyword
-        build_extension(tmp_path, "linux-arm64")
+        build_extension(tmp_path, "linux-arm64", parser=cli.build_parser())
     assert (str(raised.value), raised.value.keyword) == (
         "platform = 'linux-arm64': expected one of windows-x64, macos-arm64, macos-x64, linux-x64 or all", "platform")
     assert list(tmp_path.iterdir()) == []

@@ -13,6 +13,7 @@ torch, Mitsuba or VTK: inside Blender the runs are fit's and pick's bakes, expor
 each a subprocess of Blender's own Python on these wheels; the text guidance is an environment of
 the artist's own (docs/install.md). The wheels are fetched once by ``pip download`` into a cache.
 """
+import argparse
 import base64
 import hashlib
 import io
@@ -92,27 +93,25 @@ def panel_options() -> list[dict]:
     return [option_fields(options[keyword]) for keyword in PANEL_OPTIONS]
 
 
-def command_flags() -> dict:
+def command_flags(parser: argparse.ArgumentParser) -> dict:
     """The flags of the commands the add-on runs (ADDON_COMMANDS; "" the CLI's own, --error-json)
-    by keyword, as the CLI's parser has them, so the add-on writes its command lines from them."""
-    from ..cli import build_parser, command_parsers
-
-    def flags(parser) -> dict:
+    by keyword, as the CLI's ``parser`` has them, so the add-on writes its command lines from them."""
+    def flags(command) -> dict:
         found = {}
-        for action in parser._actions:
+        for action in command._actions:
             if action.option_strings and action.dest != "help":
                 found.setdefault(action.dest, action.option_strings[0])
         return found
 
-    parser = build_parser()
-    return {"": flags(parser), **{name: flags(command_parsers(parser)[name]) for name in ADDON_COMMANDS}}
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+    return {"": flags(parser), **{name: flags(commands[name]) for name in ADDON_COMMANDS}}
 
 
-def built() -> dict:
-    """What built.json says: the version; generate's panel options; fit's resolution (Brush from
-    Sculpt's field); the snapshot interval as a field; the names of a run folder's status and
-    stop files beside OUT.exr; the commands that run in the text guidance's environment; the
-    flags of the commands the add-on runs; the channel presets an EXR is read in (export's
+def built(parser: argparse.ArgumentParser) -> dict:
+    """What built.json says, for the CLI of ``parser``: the version; generate's panel options;
+    fit's resolution (Brush from Sculpt's field); the snapshot interval as a field; the names of a
+    run folder's status and stop files beside OUT.exr; the commands that run in the text
+    guidance's environment; the flags of the commands the add-on runs; the channel presets an EXR is read in (export's
     --in-axes) and the paper's mask-ratio presets."""
     snapshots = FOLDER_OPTIONS["snapshot_every"]
     fit_resolution = next(option for option in run_options("fit") if option.keyword == "resolution")
@@ -122,7 +121,7 @@ def built() -> dict:
                                "help": snapshots.help, "type": "int", "default": SNAPSHOT_EVERY["generate"],
                                "min": snapshots.limits[0], "max": snapshots.limits[1], "choices": []},
             "run_files": {"status": STATUS_SUFFIX, "stop": STOP_SUFFIX}, "text_commands": list(TEXT_COMMANDS),
-            "flags": command_flags(), "in_axes": list(axes.PRESETS), "mask_ratios": MASK_RATIOS}
+            "flags": command_flags(parser), "in_axes": list(axes.PRESETS), "mask_ratios": MASK_RATIOS}
 
 
 def this_platform() -> str:
@@ -213,7 +212,7 @@ def zip_name(blender_platform: str) -> str:
     return f"{ID}-{__version__}-{blender_platform.replace('-', '_')}.zip"
 
 
-def build_extension(out, platforms=None, cache=None) -> list[Path]:
+def build_extension(out, platforms=None, cache=None, *, parser: argparse.ArgumentParser) -> list[Path]:
     """Writes one extension zip per platform (default: this machine's; ``"all"``: every one of
     PLATFORMS) into folder ``out``, each atomically; ``cache``: where the fetched wheels are kept
     (default ``default_cache()``). The zips' paths."""
@@ -229,16 +228,17 @@ def build_extension(out, platforms=None, cache=None) -> list[Path]:
     cache = Path(cache) if cache is not None else default_cache()
     wheels = {name: fetch_wheels(name, cache) for name in chosen}  # all fetched before any zip is written
     own = own_wheel()
-    return [write_zip(out / zip_name(name), name, wheels[name], own) for name in chosen]
+    described = built(parser)
+    return [write_zip(out / zip_name(name), name, wheels[name], own, described) for name in chosen]
 
 
-def write_zip(path: Path, blender_platform: str, wheels: list[Path], own: tuple[str, bytes]) -> Path:
+def write_zip(path: Path, blender_platform: str, wheels: list[Path], own: tuple[str, bytes], described: dict) -> Path:
     listed = [own[0], *(w.name for w in wheels)]
     manifest = MANIFEST.format(id=ID, version=__version__, platform=blender_platform,
                                wheels="\n".join(f'  "./wheels/{name}",' for name in listed))
     with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("blender_manifest.toml", manifest)
-        archive.writestr("built.json", json.dumps(built(), indent=1))
+        archive.writestr("built.json", json.dumps(described, indent=1))
         for module, name in SHARED.items():
             archive.write(module.__file__, name)
         for module in sorted(SOURCE.glob("*.py")):

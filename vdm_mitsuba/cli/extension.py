@@ -27,8 +27,9 @@ def add_extension_commands(commands) -> None:
 
 def run_blender_extension(args) -> int:
     from ..blender.extension import build_extension
+    from . import build_parser  # the extension's command lines are this CLI's
 
-    for path in build_extension(args.out, args.platform, args.wheels):
+    for path in build_extension(args.out, args.platform, args.wheels, parser=build_parser()):
         print(f"wrote {path} ({path.stat().st_size / 2 ** 20:.0f} MB)")
     print("in Blender: drag the zip for your platform into the window, or Preferences > Get Extensions > "
           "Install from Disk")

@@ -4,18 +4,20 @@ A detail is a connected piece of the surface standing off the host at rest. Each
 ``pick`` (vdm_mitsuba.fitting.pick), whose settings (``[pick]``: at, radius, view, angle) are
 the brush's TOML, so that ``pick --config NAME.toml`` remakes it byte for byte. In phases:
 
-1. read: the sculpt and the base (pick's reader and checks), welded once for every detail;
-2. the heights: with the base, each vertex's displacement |S - B|; without it, the vertices'
-   distance from a host at rest estimated at the --max-radius scale (``estimated_rest``);
-3. the details: the connected pieces of vertices standing off by more than LIFTED (their
-   footprints: pieces that touch are one), each kept when its height is at least DETAIL of its
-   radius and its radius within --min-radius .. --max-radius;
+1. read: the sculpt and the base (pick's reader and checks), welded once for every detail and
+   every pick (vdm_mitsuba.fitting.pick.Welded);
+2. what stands off the host: with the base, the vertices the sculpt moved more than LIFTED;
+   without it, those that curve more than a host at the --max-radius scale does (``curved_pieces``);
+3. the footprints: their connected pieces (pieces that touch are one), and pieces whose enclosing
+   circles overlap joined (a detail's top and the hollow round its foot; two details in one
+   brush's region); each a detail when its height is at least DETAIL of its radius and its radius
+   within --min-radius .. --max-radius;
 4. each footprint's brush: the centre on the host at rest under the middle of the footprint's
-   enclosing circle, seen along the host's area normal; the radius that circle's times MARGIN (a
+   enclosing circle, in the plane of the host's normal; the radius that circle's times MARGIN (a
    dab moves only the vertices within its radius, so the ring just past the footprint is at
-   rest; pick says when it is not, and the radius it names is taken); the view pick's auto one
-   (the numpad view looking most directly along the host normal), angle 0, so brush +Y is that
-   view's screen up turned onto the surface (stamp.brush_frame);
+   rest; pick says when it is not, and CLEAR x the radius it names is taken); the view pick's
+   auto one (the numpad view looking most directly along the host normal), angle 0, so brush +Y
+   is that view's screen up turned onto the surface (stamp.brush_frame);
 5. written per brush NAME.exr, NAME.toml, NAME.png (names: the sculpt's file stem and a number,
    largest first), and for the folder the library (STEM.blend, catalog STEM), a contact sheet and
    an index (index.json, index.md).
@@ -27,10 +29,10 @@ import numpy as np
 
 from ..config import HarvestConfig, PickConfig, RunConfig
 from ..errors import InputError
-from ..meshes import connected_pieces, vertex_normals, weld
+from ..meshes import connected_pieces, vertex_normals
 from ..stamp import area_normal
 from ..wording import Words, named
-from .pick import PickInputs, auto_up, read_sculpt_and_base
+from .pick import PickInputs, Welded, auto_up, read_sculpt_and_base, weld_sculpt
 from .ring import tangent_frame
 
 LIFTED = 1e-5  # of the mesh's bounding diagonal: a vertex moved this far off the host is displaced
@@ -73,27 +75,30 @@ def read_sculpt(config: HarvestConfig, given: dict | None = None) -> PickInputs:
 
 
 class Sculpt(NamedTuple):
-    """The sculpt welded once for every detail: ``faces`` (F, 3) and polygon ``edges`` (E, 2) over
-    its welded vertices, ``sculpt`` (V, 3) their positions, ``rest`` (V, 3) the base's or None,
+    """The sculpt welded once for every detail and every pick (vdm_mitsuba.fitting.pick.Welded):
+    ``welded``, ``sculpt`` (V, 3) the welded positions, ``rest`` (V, 3) the base's or None,
     ``diagonal`` the bounding box's (mesh units)."""
 
-    faces: np.ndarray
-    edges: np.ndarray
+    welded: Welded
     sculpt: np.ndarray
     rest: np.ndarray | None
     diagonal: float
 
+    @property
+    def faces(self) -> np.ndarray:
+        return self.welded.faces
+
+    @property
+    def edges(self) -> np.ndarray:
+        return self.welded.edges
+
 
 def welded_sculpt(inputs: PickInputs) -> Sculpt:
-    """The sculpt welded as the mesh at rest is (pick's weld: VTK opens a mesh at its UV seams)."""
-    mesh, base = inputs.mesh, inputs.base
-    _, faces, welded = weld(*(mesh if base is None else base)[:2])
-    first = np.zeros(welded.max() + 1, np.int64)
-    first[welded[welded >= 0]] = np.flatnonzero(welded >= 0)
-    sculpt = np.asarray(mesh.vertices, np.float64)[first]
-    rest = None if base is None else np.asarray(base.vertices, np.float64)[first]
-    return Sculpt(faces, welded[mesh.edges], sculpt, rest,
-                  float(np.linalg.norm(sculpt.max(axis=0) - sculpt.min(axis=0))))
+    """The sculpt welded as the mesh at rest is (pick's weld, made once: its picks reuse it)."""
+    welded = weld_sculpt(inputs.mesh, inputs.base) if inputs.welded is None else inputs.welded
+    sculpt = np.asarray(inputs.mesh.vertices, np.float64)[welded.first]
+    rest = None if inputs.base is None else np.asarray(inputs.base.vertices, np.float64)[welded.first]
+    return Sculpt(welded, sculpt, rest, float(np.linalg.norm(sculpt.max(axis=0) - sculpt.min(axis=0))))
 
 
 def find_details(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[list, float, Sculpt]:
@@ -111,23 +116,25 @@ def find_details(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[
         displaced = lift > threshold
         pieces = connected_pieces(len(lift), mesh.edges, displaced)
         host = mesh.rest
-    normals = vertex_normals(host, mesh.faces)
+    normals = mesh.welded.normals if mesh.rest is None else vertex_normals(host, mesh.faces)
     footprints = [np.flatnonzero(pieces == label) for label in np.unique(pieces[displaced])]
-    if mesh.rest is None:
-        footprints = merged([members for members in footprints if len(members) >= CORE], host, normals)
+    least = CORE if mesh.rest is None else 1  # a moved vertex is the sculpt's; a curved one may be noise
+    footprints = merged([members for members in footprints if len(members) >= least], host, normals)
     found = []
     for members in footprints:
-        at, radius, normal = footprint_circle(host[members], normals[members], host, normals)
+        at, radius, normal = footprint_circle(host[members], normals[members])
         if mesh.rest is None:  # the footprint's normal is the detail's: the host's is its surroundings'
             around = np.sqrt(((host - at) ** 2).sum(axis=1)) / radius
             band = (around >= SKIRT) & (around <= 2 * SKIRT) & (normals @ normal > 0)
             if band.any():
                 facing = normals[band].sum(axis=0)
-                at, radius, normal = footprint_circle(host[members], normals[members], host, normals,
+                at, radius, normal = footprint_circle(host[members], normals[members],
                                                       facing / np.linalg.norm(facing))
             at, height = on_host(mesh, members, at, radius, normal)
         else:
             height = float(lift[members].max())
+        if radius <= 0:  # a lone vertex moved: no surface to make a brush of
+            continue
         height /= radius
         if height < DETAIL or radius < config.min_radius or radius > largest:
             continue
@@ -137,12 +144,11 @@ def find_details(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[
              for k, (radius, at, height, count) in enumerate(found)], threshold, mesh)
 
 
-def footprint_circle(points: np.ndarray, normals: np.ndarray, host: np.ndarray, host_normals: np.ndarray,
-                     normal: np.ndarray | None = None):
-    """(at (3,), radius) of a footprint's brush: ``points`` (P, 3) its vertices at rest, ``normals``
-    (P, 3) theirs; the circle enclosing them in the plane of their area normal (Badoiu and
-    Clarkson's iteration, within 1 %), its middle lifted onto the host at rest (the ``host`` (V, 3)
-    vertex nearest it along that normal), the radius MARGIN x the circle's."""
+def footprint_circle(points: np.ndarray, normals: np.ndarray, normal: np.ndarray | None = None):
+    """(at (3,), radius, normal (3,)) of a footprint's brush: ``points`` (P, 3) its vertices (at rest
+    when the base is known), ``normals`` (P, 3) theirs; the circle enclosing them in the plane of
+    ``normal`` (default: their area normal) by Badoiu and Clarkson's iteration (within 1 %), its
+    middle lifted along the normal to the point nearest it across, the radius MARGIN x the circle's."""
     if normal is None:
         normal = area_normal(points, normals, points.mean(axis=0), np.inf)
     if normal is None:
@@ -153,12 +159,11 @@ def footprint_circle(points: np.ndarray, normals: np.ndarray, host: np.ndarray, 
     for step in range(1, 200):  # towards the farthest point by 1 / (step + 1): the enclosing circle's middle
         far = flat[np.argmax(((flat - middle) ** 2).sum(axis=1))]
         middle = middle + (far - middle) / (step + 1)
-    radius = float(np.sqrt(((flat - middle) ** 2).sum(axis=1).max()))
-    offsets = host @ plane.T - middle
-    across = (offsets ** 2).sum(axis=1) + 1e3 * np.maximum(0.0, -(host_normals @ normal)) ** 2
-    nearest = int(np.argmin(across))
-    at = middle @ plane + normal * float(host[nearest] @ normal)
-    return at, MARGIN * radius, normal
+    across = ((flat - middle) ** 2).sum(axis=1)
+    facing = normals @ normal > 0  # not an overhang's underside
+    nearest = int(np.argmin(np.where(facing, across, np.inf))) if facing.any() else int(np.argmin(across))
+    at = middle @ plane + normal * float(points[nearest] @ normal)
+    return at, MARGIN * float(np.sqrt(across.max())), normal
 
 
 def curved_pieces(mesh: Sculpt, largest: float) -> tuple[np.ndarray, np.ndarray, float]:
@@ -176,7 +181,7 @@ def curved_pieces(mesh: Sculpt, largest: float) -> tuple[np.ndarray, np.ndarray,
     sides = mesh.sculpt[mesh.edges[:, 0]] - mesh.sculpt[mesh.edges[:, 1]]
     squares = np.bincount(mesh.edges.ravel(), np.repeat((sides ** 2).sum(axis=1), 2), len(degree))
     squares /= np.maximum(np.bincount(mesh.edges.ravel(), minlength=len(degree)), 1)
-    normals = vertex_normals(mesh.sculpt, mesh.faces)
+    normals = mesh.welded.normals
     curvature = 2 * np.abs((offset * normals).sum(axis=1)) / np.maximum(squares, 1e-30)
     for _ in range(2):  # each vertex halfway to its neighbours' mean, (deg k - L k) / deg
         curvature = (curvature + (degree * curvature - laplacian @ curvature) / np.maximum(degree, 1)) / 2
@@ -188,20 +193,22 @@ def curved_pieces(mesh: Sculpt, largest: float) -> tuple[np.ndarray, np.ndarray,
 def merged(footprints: list, host: np.ndarray, normals: np.ndarray) -> list:
     """The footprints with those whose enclosing circles overlap joined, until none do (a detail's top
     and the hollow round its foot; two details whose cores are apart stay two)."""
-    while True:
-        circles = [footprint_circle(host[members], normals[members], host, normals) for members in footprints]
-        for i in range(len(footprints)):
-            for j in range(i):
-                (a, ra, _), (b, rb, _) = circles[i], circles[j]
-                if np.linalg.norm(a - b) < (ra + rb) / MARGIN:
-                    footprints[j] = np.union1d(footprints[j], footprints[i])
-                    del footprints[i]
-                    break
-            else:
-                continue
-            break
-        else:
-            return footprints
+    footprints = list(footprints)
+    circles = [footprint_circle(host[members], normals[members]) for members in footprints]
+    k = 0
+    while k < len(footprints):
+        (a, ra, _) = circles[k]
+        other = next((j for j in range(len(footprints)) if j != k
+                      and np.linalg.norm(a - circles[j][0]) < (ra + circles[j][1]) / MARGIN), None)
+        if other is None:
+            k += 1
+            continue
+        low, high = sorted((k, other))
+        joined = np.union1d(footprints[low], footprints.pop(high))
+        circles.pop(high)
+        footprints[low], circles[low] = joined, footprint_circle(host[joined], normals[joined])
+        k = 0  # the joined circle is larger: checked again against every other
+    return footprints
 
 
 def on_host(mesh: Sculpt, members: np.ndarray, at: np.ndarray, radius: float, normal: np.ndarray):
@@ -215,7 +222,7 @@ def on_host(mesh: Sculpt, members: np.ndarray, at: np.ndarray, radius: float, no
     frame = tangent_frame(normal)
     local = (mesh.sculpt - at) @ frame.T
     across = np.sqrt((local[:, :2] ** 2).sum(axis=1)) / radius
-    facing = vertex_normals(mesh.sculpt, mesh.faces) @ normal >= FACING  # not the far side of a closed mesh
+    facing = mesh.welded.normals @ normal >= FACING  # not the far side of a closed mesh
     band = every(np.flatnonzero((across >= SKIRT) & (across <= 2 * SKIRT) & facing), POINTS)
     if len(band) < 10:
         return at, float(local[members, 2].max())
@@ -250,13 +257,25 @@ def _named_radius(err: InputError) -> float | None:
     return next((float(h.value) for h in err.hints if h.keyword == "radius"), None)
 
 
-def harvest_brushes(inputs: PickInputs, config: HarvestConfig, stem: str) -> tuple[list, float]:
-    """(every detail's ``Harvested``, the threshold in mesh units); nothing written."""
-    details, threshold, _ = find_details(inputs, config, stem)
-    harvested = []
+def harvest_brushes(inputs: PickInputs, config: HarvestConfig, stem: str, say=print) -> tuple[list, float]:
+    """(every detail's ``Harvested``, the threshold in mesh units); nothing written. A detail whose
+    pick is refused is left out, ``say`` given the line why."""
+    details, threshold, mesh = find_details(inputs, config, stem)
+    inputs = inputs._replace(welded=mesh.welded)  # every pick of it reuses the weld, its border and normals
+    harvested, refused = [], []
     for detail in details:
-        brush, radius = pick_detail(inputs, config, detail)
+        try:
+            brush, radius = pick_detail(inputs, config, detail)
+        except InputError as err:  # that detail's pick is refused (a fold, no band): the others stand
+            refused.append(f"the detail at ({', '.join(f'{c:.4g}' for c in detail.at)}), radius {detail.radius:.4g}: "
+                           f"{err}")
+            continue
         harvested.append(Harvested(detail._replace(radius=radius), brush))
+    if refused and not harvested:  # a closed mesh whose details leave no band round them, say
+        raise InputError(f"{config.mesh or 'the sculpt'}: none of the {len(refused)} details found could be picked "
+                         f"({refused[0]})", "mesh")
+    for line in refused:
+        say(f"left out {line}")
     harvested.sort(key=lambda item: -item.detail.radius)  # numbered by the radius picked, which pick may grow
     return [Harvested(item.detail._replace(name=f"{stem}_{k + 1:02d}"), item.brush)
             for k, item in enumerate(harvested)], threshold
@@ -267,7 +286,7 @@ def harvest_from_config(config: RunConfig, out: Path | None, inputs: PickInputs,
     and picked, written into folder ``out`` (checked by ``check_folder``; None writes nothing),
     ``say`` called with a line per brush written, or the line that no detail was found."""
     stem = Path(config.harvest.mesh).stem or "sculpt"
-    harvested, threshold = harvest_brushes(inputs, config.harvest, stem)
+    harvested, threshold = harvest_brushes(inputs, config.harvest, stem, say)
     if not harvested:
         say(threshold_words(config.harvest, threshold))
     elif out is not None:
@@ -282,20 +301,19 @@ def threshold_words(config: HarvestConfig, threshold: float):
     return f"{config.mesh or 'the sculpt'}: no detail {how} with a height of at least {DETAIL:g} of its radius; " \
            "nothing written"
 
-def round_trip(inputs: PickInputs, harvested: Harvested) -> dict | None:
-    """The brush stamped where it was found on the base, against the sculpt: the symmetric surface
-    distance (mean, max; radii) over the vertices either moves; None without the base."""
+def round_trip(rest: np.ndarray, faces: np.ndarray, sculpt: np.ndarray, harvested: Harvested) -> dict:
+    """The brush stamped where it was found (centre, radius, view) on the host at ``rest`` (V, 3),
+    against the ``sculpt`` (V, 3) (``faces`` (F, 3) over both): the symmetric surface distance
+    (mean, max; radii of the brush) over the vertices within its radius that either moves (another
+    detail's lie outside it)."""
     from ..meshes import symmetric_surface_distance
     from ..stamp import Dab, screen_axes, stamp
 
-    if inputs.base is None:
-        return None
     brush, detail = harvested.brush, harvested.detail
-    rest, faces = np.asarray(inputs.base.vertices, np.float64), inputs.base.faces
-    sculpt = np.asarray(inputs.mesh.vertices, np.float64)
+    rest, sculpt = np.asarray(rest, np.float64), np.asarray(sculpt, np.float64)
     axes = screen_axes(brush.config.pick.view, brush.config.pick.up_axis, brush.info["axes"][2])[1:]
     back, _ = stamp(rest, faces, brush.vdm, [Dab(detail.at, detail.radius)], axes)
-    near = np.sqrt(((rest - detail.at) ** 2).sum(axis=1)) < detail.radius  # not another detail's
+    near = np.sqrt(((rest - detail.at) ** 2).sum(axis=1)) < detail.radius
     moved = [near & (np.sqrt(((mesh - rest) ** 2).sum(axis=1)) > 0) for mesh in (back, sculpt)]
     found = symmetric_surface_distance((back, faces), (sculpt, faces), *moved)
     return {"mean": found["mean"] / detail.radius, "max": found["max"] / detail.radius}
@@ -303,7 +321,7 @@ def round_trip(inputs: PickInputs, harvested: Harvested) -> dict | None:
 
 def check_folder(out) -> Path:
     """``out`` as a Path when it is a new or empty folder and real Blender is here to write the library
-    (vdm_mitsuba.blender.library); else InputError, before any work."""
+    (vdm_mitsuba.assets.library); else InputError, before any work."""
     from ..assets.library import find_blender_python
 
     out = Path(out)
@@ -338,11 +356,13 @@ def write_folder(harvested: list, inputs: PickInputs, config: HarvestConfig, out
         for item in harvested:
             detail, brush = item
             save_pick(brush, RunFolder(partial / f"{detail.name}.exr"))
-            trip = round_trip(inputs, item)
+            trip = None if inputs.base is None else round_trip(inputs.base.vertices, inputs.base.faces,
+                                                               inputs.mesh.vertices, item)
             rows.append({"name": detail.name, "at": list(detail.at), "radius": detail.radius,
                          "height": detail.height, "view": brush.config.pick.view,
                          "distance": brush.info["distance"], "round_trip": trip})
-            sheets.append(Brush(resample(brush.vdm, min(brush.resolution, PICK_PREVIEW))).preview(views=1)[None])
+            small = Brush(resample(brush.vdm, min(brush.resolution, PICK_PREVIEW)))
+            sheets.append(small.preview(views=1, columns=1)[None])
             trip_words = "" if trip is None else (f"; stamped back where found, {trip['mean']:.4f} / "
                                                   f"{trip['max']:.4f} radii from the sculpt")
             say(f"wrote {out / detail.name}.exr, .toml and .png: at ({', '.join(f'{c:.4g}' for c in detail.at)}), "
