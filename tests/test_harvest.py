@@ -41,8 +41,15 @@ def files(tmp_path_factory):
 
 @pytest.mark.parametrize("base", [True, False])
 def test_every_detail_is_found_numbered_by_size_and_each_is_its_pick(files, base):
-    harvested = vm.harvest(files / "knobs.ply", base=files / "rest.ply" if base else None, resolution=RESOLUTION)
+    said = []
+    harvested = vm.harvest(files / "knobs.ply", base=files / "rest.ply" if base else None, resolution=RESOLUTION,
+                           say=said.append)
     assert [h.detail.name for h in harvested] == ["knobs_01", "knobs_02"]
+    sculpted = sculpt()[1]
+    quarter = 0.25 * np.linalg.norm(sculpted.max(axis=0) - sculpted.min(axis=0))
+    assert said == ([] if base else [  # the scale the host is estimated at, said (nothing is written)
+        "host at rest estimated: the details are what curves more than a host at the scale 0.25 of the mesh's "
+        f"bounding diagonal, {quarter:.4g} units; --max-radius sets it"])
     found = [h.detail for h in harvested]
     assert found[0].radius > found[1].radius
     for detail, (at, radius, _) in zip(found, DABS, strict=True):  # the largest is the first dab's

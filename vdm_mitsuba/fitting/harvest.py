@@ -262,6 +262,11 @@ def harvest_brushes(inputs: PickInputs, config: HarvestConfig, stem: str, say=pr
     pick is refused is left out, ``say`` given the line why."""
     details, threshold, mesh = find_details(inputs, config, stem)
     inputs = inputs._replace(welded=mesh.welded)  # every pick of it reuses the weld, its border and normals
+    if mesh.rest is None:
+        scale = (f"--max-radius {config.max_radius:g}" if config.max_radius else
+                 f"{DIAGONAL_SHARE:g} of the mesh's bounding diagonal, {DIAGONAL_SHARE * mesh.diagonal:.4g} units; "
+                 "--max-radius sets it")
+        say(f"host at rest estimated: the details are what curves more than a host at the scale {scale}")
     harvested, refused = [], []
     for detail in details:
         try:
