@@ -5,8 +5,9 @@ radius smaller than the dab's has a ring on the detail itself: no host is under 
 brush from. With the base the ring's vertices are seen to have moved. Without it, the band of
 surface just outside the ring (vdm_mitsuba.fitting.host) tells: at rest, the fill solved from
 its outer part (past HELD_OUT radii) continues to its inner part to within the tessellation's own
-error (measured on real Blender's ear sculpts: 1e-6 to 4e-5 radii at and past the dab's radius,
-0.007 at 0.95 of it, 0.06 at 0.7 of it); over a detail it does not.
+error (measured on scenes/ear.ply's ear dabbed by real Blender at radius 1 on an icosphere cap of
+radius 3, 126,476 vertices, and on it decimated to half: 1e-6 to 4e-5 radii at and past the dab's
+radius, 0.007 at 0.95 of it, 0.06 at 0.7 of it); over a detail it does not.
 """
 from typing import Callable
 
