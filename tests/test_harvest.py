@@ -101,12 +101,14 @@ def test_a_folder_that_holds_files_is_refused(files, tmp_path, capsys):
 
 
 def test_a_closed_mesh_whose_detail_leaves_no_band_is_refused_without_the_base(tmp_path, capsys):
-    """A closed sphere dabbed by a brush larger than itself: the detail's region reaches round the
-    sphere, with no band of host round it that the view can see (pick's refusal, inside the line),
-    so no detail can be picked: refused, not 'no detail'."""
+    """A closed sphere dabbed by a brush larger than itself: the detail's region, grown until its
+    ring is at rest, is the whole sphere, with no band of host round it (pick's refusal, inside the
+    line), so no detail can be picked: refused, not 'no detail'."""
     rest, faces = shapes.sphere(1.0, 4, reach=3.0)
     sculpted, _ = stamp(rest, faces, shapes.gaussian_lobe(64, width=0.5), [Dab((0.0, 0.0, 1.0), 2.0)])
     write_mesh(tmp_path / "ball.ply", sculpted, faces)
     line = refused(tmp_path, capsys, tmp_path / "ball.ply")
     assert line.startswith(f"{tmp_path / 'ball.ply'}: none of the 1 details found could be picked (the detail at ")
-    assert line.endswith("; expected a smaller radius or another view)"), line  # pick's own line inside
+    # pick's own line inside: the ring on the detail, grown to the radius at rest, takes in the whole ball
+    assert line.endswith("is closed (no boundary loop); expected a disk of surface (one piece, no hole, no "
+                         "handle))"), line

@@ -1,6 +1,7 @@
 """``harvest`` and ``pick`` on sculpts real Blender 5.0.1 made (blender_hosts.py, one Blender process
-for the module): three different VDMs dabbed at different radii on an icosphere cap (at the top
-and 40 degrees down two of its sides) and two on an open tube, in top view; the cap's sculpt
+for the module): three different VDMs dabbed at different radii on an icosphere cap (scenes/ear.ply's
+ear at the top, radius 0.8, and two 40 degrees down two of its sides) and two on an open tube, in
+top view; the cap's sculpt
 re-tessellated by a Decimate modifier. Every detail must be found and none more, and each brush,
 stamped where it was found on the host at rest, must give the sculpt back. Skipped without
 Blender, failed instead under VDM_REQUIRE_BLENDER=1.
@@ -15,6 +16,9 @@ import pytest
 from shapes import gaussian_lobe, l_shape, leaning_bump
 from test_blender import blender_python
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
+from make_scenes import ear  # scenes/ear.ply's ear: a lobe 0.85 radii high leaning 0.55 over
+
 import vdm_mitsuba as vm
 from vdm_mitsuba.blender.library import write_brush_script
 from vdm_mitsuba.files import write_exr
@@ -28,12 +32,12 @@ RESOLUTION = 128
 HOSTS = {"sphere": {"kind": "sphere", "radius": 3, "subdivisions": 7, "lowest": 0.5},
          "cylinder": {"kind": "cylinder", "radius": 2, "segments": 192, "length": 8, "rings": 120}}
 DOWN = np.radians(40)
-VDMS = {"bump": leaning_bump(256, lean=0.6, twist=0.2, height=0.5),
+VDMS = {"ear": ear(256), "bump": leaning_bump(256, lean=0.6, twist=0.2, height=0.5),
         "lobe": gaussian_lobe(256, width=0.3, lean=0.3, twist=0.2, height=0.6),
         "ell": l_shape(256)}
 # the dabs (VDM, location on the host, radius): none within the others' bands (1.7 radii)
 DABS = {
-    "sphere": [("bump", (0.0, 0.0, 3.0), 0.8),
+    "sphere": [("ear", (0.0, 0.0, 3.0), 0.8),
                ("lobe", (3 * np.sin(DOWN), 0.0, 3 * np.cos(DOWN)), 0.5),
                ("ell", (-3 * np.sin(DOWN) * 0.6, 3 * np.sin(DOWN) * 0.8, 3 * np.cos(DOWN)), 0.6)],
     "cylinder": [("bump", (0.0, 1.2, 2.0), 0.7),
@@ -131,8 +135,8 @@ def vdm_distance(vdm: np.ndarray, reference: np.ndarray) -> dict:
 # decimated, slow: test_pick_blender.py holds pick on Blender's decimated sculpts to the same bounds
 @pytest.mark.parametrize("stem", ["sphere_details", pytest.param("sphere_details_decimated", marks=pytest.mark.slow)])
 def test_a_detail_dabbed_at_radius_0_8_is_picked_at_0_8(sculpts, stem):
-    """The issue's cases: pick at the dab's own centre and radius (0.8), with the host estimated,
-    on the sculpt and on it decimated: the dabbed VDM within mean 0.003, max 0.02 radii."""
+    """The issue's cases: the ear dabbed at 0.8 picked at its own centre and radius, with the host
+    estimated, on the sculpt and on it decimated: the dabbed VDM within mean 0.003, max 0.02 radii."""
     vdm_name, at, radius = DABS["sphere"][0]
     picked = vm.pick(sculpts / f"{stem}.ply", at=at, radius=radius, resolution=RESOLUTION)
     found = vdm_distance(picked.vdm, truth(vdm_name))
@@ -161,11 +165,10 @@ def test_the_command_writes_the_library_and_each_toml_remakes_its_brush(sculpts,
     assert again.read_bytes() == (out / "cylinder_details_02.exr").read_bytes()
 
 
-@pytest.mark.slow  # tests/test_pick.py says the crossing on stamp's sculpts (stamp is Blender's dab)
 def test_a_radius_whose_ring_crosses_the_detail_is_said_with_the_radius_to_use(sculpts):
-    """The bump dabbed at 0.8 (its footprint 0.56: the VDM is zero past 0.7 of its radius) picked
-    at 0.4 with the host estimated: the crossing said, with the smallest radius whose ring stays at
-    rest, and that radius picks it within the issue's bounds."""
+    """The ear dabbed at 0.8 picked at 0.4 with the host estimated: its ring on the ear's flank
+    turns away from the band (refused as a fold before), and is said as the crossing it is, with
+    the smallest radius whose ring stays at rest; that radius picks it within the issue's bounds."""
     import re
 
     vdm_name, at, radius = DABS["sphere"][0]
@@ -173,7 +176,7 @@ def test_a_radius_whose_ring_crosses_the_detail_is_said_with_the_radius_to_use(s
         vm.pick(sculpts / "sphere_details.ply", at=at, radius=0.4, resolution=RESOLUTION)
     found = re.fullmatch(r"radius = 0\.4: the ring at that radius crosses the detail around at 0 0 3 \(the surface "
                          r"just outside it stands 0\.\d+ radii off the host the band beyond continues\); expected "
-                         r"radius=(0\.5\d+) or more, the smallest whose ring stays at rest", str(refused.value))
+                         r"radius=(0\.[5-8]\d*) or more, the smallest whose ring stays at rest", str(refused.value))
     assert found, refused.value
     enough = float(found.group(1))
     picked = vm.pick(sculpts / "sphere_details.ply", at=at, radius=enough, resolution=RESOLUTION)

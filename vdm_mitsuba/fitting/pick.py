@@ -304,7 +304,8 @@ def band_of(positions: np.ndarray, faces: np.ndarray, region: Region) -> np.ndar
 def estimated_host(positions: np.ndarray, mesh_faces: np.ndarray, edges: np.ndarray, region: Region,
                    frame_of, fold: str, check_ring) -> Host:
     """The host at rest estimated from the band around the region (vdm_mitsuba.fitting.host);
-    ``check_ring()`` once the band is seen not to fold (a fold is said as such, not as a crossing)."""
+    ``check_ring(fold)`` first: a ring that turns away from the band is a crossing when a larger
+    radius has a ring at rest (a detail's flank), a fold when none has (the host curving away)."""
     index = np.full(len(positions), -1)
     index[region.vertices] = np.arange(len(region.vertices))
     faces = index[mesh_faces[region.faces]]
@@ -313,9 +314,10 @@ def estimated_host(positions: np.ndarray, mesh_faces: np.ndarray, edges: np.ndar
     band_ring = np.isin(np.flatnonzero(band), region.vertices[region.ring])
     normals = vertex_normals(positions, mesh_faces[band[mesh_faces].all(axis=1)])[band]
     facing = normals.sum(axis=0)
-    if (normals[band_ring] @ facing <= 0).any():  # the ring at rest turns away from the band's own normal
+    folds = bool((normals[band_ring] @ facing <= 0).any())  # the ring turns away from the band's own normal
+    check_ring(fold if folds else None)  # a ring on a detail's flank turns away too: a crossing, if one is at rest
+    if folds:
         raise InputError(fold)
-    check_ring()
     host = estimate_host(positions[region.vertices], faces, edges, region.ring, positions[band], band_ring,
                          normals, frame_of)
     # the faces at rest beside the ring must face the brush plane, or the host folds over it there
@@ -326,11 +328,12 @@ def estimated_host(positions: np.ndarray, mesh_faces: np.ndarray, edges: np.ndar
 
 
 def check_ring(positions: np.ndarray, rest: np.ndarray | None, faces: np.ndarray, border: np.ndarray,
-               region: Region, config: PickConfig, normals: np.ndarray | None = None) -> None:
+               region: Region, config: PickConfig, normals: np.ndarray | None = None, fold=None) -> None:
     """InputError when the region's ring is not at rest (vdm_mitsuba.fitting.ring): a radius whose
     ring crosses the detail, said with the smallest radius whose ring stays at rest (``normals``
-    (V, 3) the sculpt's vertex normals, without the base). A selection's border is the artist's to
-    choose, and is not checked."""
+    (V, 3) the sculpt's vertex normals, without the base); ``fold`` (a line) instead where no larger
+    radius has a ring at rest and the ring folds. A selection's border is the artist's to choose,
+    and is not checked."""
     if config.faces:
         return
     if rest is not None:
@@ -354,10 +357,13 @@ def check_ring(positions: np.ndarray, rest: np.ndarray | None, faces: np.ndarray
             if border[grown.vertices].any():
                 return None
             band = band_of(scaled, faces, grown)
-            return band_misfit(scaled[band], normals[band]) <= CROSSED
+            turned = normals[grown.vertices[grown.ring]] @ normals[band].sum(axis=0) <= 0  # as estimated_host's fold
+            return not turned.any() and band_misfit(scaled[band], normals[band]) <= CROSSED
 
         scale = resting_scale(at_rest)
         how = f"the surface just outside it stands {misfit:.2g} radii off the host the band beyond continues"
+    if scale is None and fold is not None:
+        raise InputError(fold)
     if scale is None:
         said = Words("no larger radius within the mesh has a ring at rest; pass ", hint("base", text="REST"),
                      " (the mesh before the detail)")
@@ -408,7 +414,8 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
 
     if rest is None:
         host = estimated_host(positions, faces, edges, region, frame_of, fold,
-                              lambda: check_ring(positions, None, faces, border, region, config, welded.normals))
+                              lambda fold: check_ring(positions, None, faces, border, region, config, welded.normals,
+                                                      fold))
     else:
         check_ring(positions, rest, faces, border, region, config)
         host = known_host(rest, faces, region, frame_of)

@@ -39,9 +39,11 @@ def tangent_frame(normal: np.ndarray) -> np.ndarray:
 def band_misfit(band: np.ndarray, normals: np.ndarray) -> float:
     """Radii by which the band's inner part (within HELD_OUT of the centre) lies off the fill
     solved from its outer part, the closer of the fills over a quadric and without (0 where either
-    part is missing). band : (M, 3) radii from the centre; normals : (M, 3) its vertex normals;
+    part, or the band, is missing). band : (M, 3) radii from the centre; normals : (M, 3) its vertex normals;
     only the band facing its mean normal within 60 degrees counts (as the host's fill)."""
     normal = normals.sum(axis=0)
+    if not np.linalg.norm(normal) > 0:  # no band (the region is all the surface): nothing to judge by
+        return 0.0
     normal /= np.linalg.norm(normal)
     local = band @ tangent_frame(normal).T
     facing = normals @ normal >= FACING
