@@ -5,10 +5,11 @@ import pytest
 
 from vdm_mitsuba import cli
 from vdm_mitsuba.blender.extension import built
+from vdm_mitsuba.cli.extension import command_flags
 from vdm_mitsuba.config import FOLDER_OPTIONS, option_of, resolve_config, run_options
 from vdm_mitsuba.errors import InputError
+from vdm_mitsuba.studio.forms import settings_form
 from vdm_mitsuba.studio.service import StudioService
-from vdm_mitsuba.studio.tabs import settings_form
 
 
 def doors(tmp_path, command: str, keyword: str) -> dict:
@@ -19,7 +20,7 @@ def doors(tmp_path, command: str, keyword: str) -> dict:
     action = next(a for a in sub._actions if a.dest == keyword)
     with gr.Blocks():
         field = settings_form(StudioService(tmp_path / "studio"), command)[keyword]
-    addon = {o["keyword"]: o for o in built()["options"]}.get(keyword)
+    addon = {o["keyword"]: o for o in built(command_flags())["options"]}.get(keyword)
     return {"action": action, "field": field, "addon": addon}
 
 
@@ -59,4 +60,4 @@ def test_folder_options_carry_their_flags(tmp_path):
         flags = {flag for action in sub._actions for flag in action.option_strings}
         assert {option.flag for option in FOLDER_OPTIONS.values()} <= flags
         assert {option.flag for option in run_options(command)} <= flags
-    assert built()["snapshot_every"]["flag"] == FOLDER_OPTIONS["snapshot_every"].flag
+    assert built(command_flags())["snapshot_every"]["flag"] == FOLDER_OPTIONS["snapshot_every"].flag

@@ -22,6 +22,7 @@ from test_blender import blender_python
 
 from vdm_mitsuba.blender.extension import PLATFORMS, SHARED, build_extension, built, panel_options
 from vdm_mitsuba.cli import main
+from vdm_mitsuba.cli.extension import command_flags
 from vdm_mitsuba.diffusion import DEFAULT_MODEL, NEGATIVE_PROMPT
 from vdm_mitsuba.errors import InputError
 from vdm_mitsuba.exchange.export import export_brush
@@ -150,7 +151,8 @@ def test_zip_holds_the_add_on_and_what_it_shares_with_the_package(linux_zip):
             assert archive.read(name) == Path(module.__file__).read_bytes(), name
         assert set(SHARED.values()) == {"blender_assets.py", "naming.py", "wording.py"}
         described = json.loads(archive.read("built.json"))
-        assert described == built() and described["options"] == panel_options()
+        assert described == built(command_flags()) and described["options"] == panel_options()
+        assert described["flags"]["pick"]["up_axis"] == "--up-axis" and described["flags"][""]["error_json"]
         assert (described["fit_resolution"]["min"], described["fit_resolution"]["max"]) == (8, None)
         assert described["snapshot_every"]["default"] == 500
         assert described["run_files"] == {"status": ".status.json", "stop": ".stop"}
@@ -478,7 +480,7 @@ def test_prompt_weights_and_extension_bad_input(tmp_path, capsys):
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1, err
     with pytest.raises(InputError) as raised:  # from Python, named by its keyword
-        build_extension(tmp_path, "linux-arm64")
+        build_extension(tmp_path, command_flags(), "linux-arm64")
     assert (str(raised.value), raised.value.keyword) == (
         "platform = 'linux-arm64': expected one of windows-x64, macos-arm64, macos-x64, linux-x64 or all", "platform")
     assert list(tmp_path.iterdir()) == []
@@ -586,18 +588,18 @@ def test_the_same_brushes_with_numpy_1_26_and_2(linux_zip, tmp_path):
     write_ply(tmp_path / "uvs.ply", vertices, plane.faces.reshape(-1, 4)[:, 1:], plane.active_texture_coordinates)
     assert main(["stamp", str(ROOT / "scenes" / "leaning_bump.exr"), "--on", "sphere", "--at", "0", "0", "1",
                  "--radius", "0.4", "--out", str(tmp_path / "stamped.ply")]) == 0
-    commands = [["fit", str(ROOT / "scenes" / "ear.ply"), "--out", "ear.exr", "--resolution", "128"],
-                ["fit", str(tmp_path / "uvs.ply"), "--out", "uvs.exr", "--resolution", "128"],
+    commands = [["fit", str(ROOT / "scenes" / "ear.ply"), "--out", "ear.exr", "--resolution", "128", "--quiet"],
+                ["fit", str(tmp_path / "uvs.ply"), "--out", "uvs.exr", "--resolution", "128", "--quiet"],
                 ["pick", str(tmp_path / "stamped.ply"), "--at", "0", "0", "1", "--radius", "0.4", "--resolution", "128",
-                 "--out", "picked.exr"],
+                 "--out", "picked.exr", "--quiet"],
                 ["export", "ear.exr", "--out", "ear_blender.exr", "--resolution", "128"]]
     pythons = {"1.26": ([blender_python(), "-P"], {"PYTHONPATH": str(site), "PYTHONNOUSERSITE": "1"}),
                "2": ([sys.executable], {"PYTHONPATH": str(ROOT)})}
     for version, (python, env) in pythons.items():
         (tmp_path / version).mkdir()
         for command in commands:
-            done = subprocess.run([*python, "-m", "vdm_mitsuba.cli", *command, "--quiet"][:-1 if command[0] ==
-                                  "export" else None], cwd=tmp_path / version, capture_output=True, text=True,
+            done = subprocess.run([*python, "-m", "vdm_mitsuba.cli", *command], cwd=tmp_path / version,
+                                  capture_output=True, text=True,
                                   env={"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "OMP_NUM_THREADS": "1", **env})
             assert done.returncode == 0, done.stderr[-2000:]
     probe = subprocess.run([*pythons["1.26"][0], "-c", "import numpy, scipy; print(numpy.__version__, "

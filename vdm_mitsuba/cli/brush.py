@@ -5,8 +5,10 @@ Each is argparse, one call of ``vm.Brush`` and a line printed; on an error nothi
 from pathlib import Path
 
 from .. import axes
+from ..axes import UP_AXES
 from ..brush import Brush
 from ..exchange.atomic import check_output_path, new_folder
+from ..preview import SHEET
 from ..stamp import VIEWS
 from .args import integer, made_folder, number
 
@@ -45,12 +47,14 @@ def add_brush_commands(commands):
     preview.add_argument("brush", type=Path, help="brush EXR")
     preview.add_argument("--out", required=True, type=Path, help="output PNG")
     _in_axes(preview)
-    preview.add_argument("--views", type=integer, default=12,
-                         help="views around the brush (default 12, as the paper scores)")
-    preview.add_argument("--columns", type=integer, default=4, help="contact sheet columns (default 4)")
-    preview.add_argument("--size", type=integer, default=256, help="pixels per view (default 256)")
+    preview.add_argument("--views", type=integer, default=SHEET.views,
+                         help=f"views around the brush (default {SHEET.views}, as the paper scores)")
+    preview.add_argument("--columns", type=integer, default=SHEET.columns,
+                         help=f"contact sheet columns (default {SHEET.columns})")
+    preview.add_argument("--size", type=integer, default=SHEET.size, help=f"pixels per view (default {SHEET.size})")
     preview.add_argument("--turntable", type=Path, help="also write a turntable GIF")
-    preview.add_argument("--frames", type=integer, default=36, help="turntable frames (default 36)")
+    preview.add_argument("--frames", type=integer, default=SHEET.frames,
+                         help=f"turntable frames (default {SHEET.frames})")
 
     stamp = commands.add_parser("stamp", help="apply the brush to a mesh as one Blender VDM dab per --at",
                                 description="Blender 5.0's VDM draw brush (area plane, constant falloff), dab by dab.")
@@ -65,7 +69,10 @@ def add_brush_commands(commands):
     stamp.add_argument("--angle", type=number, default=0.0,
                        help="brush rotation in degrees, counter-clockwise on screen (default 0)")
     stamp.add_argument("--view", default="top", help="Blender view the dabs are made in: "
-                       f"{', '.join(VIEWS)} (default top: brush X = +X on a +Z surface)")
+                       f"{', '.join(VIEWS)} (default top: brush X = +X on a +Z surface), or RX,RY,RZ,UX,UY,UZ "
+                       "(screen right and up in the mesh's coordinates), as pick takes it")
+    stamp.add_argument("--up-axis", default="Z", choices=UP_AXES, help="the mesh's up axis, which turns the named "
+                       "views as pick's does (default Z: the mesh's axes are Blender's; Y for Blender's OBJ export)")
     _in_axes(stamp)
     stamp.add_argument("--out", required=True, type=Path, help="output mesh, .ply or .obj")
     stamp.add_argument("--png", type=Path, help="also render 4 shaded views around the first dab")
@@ -113,7 +120,8 @@ def run_preview(args) -> int:
 
 def run_stamp(args) -> int:
     on = args.on if args.on in ("plane", "sphere") else Path(args.on)
-    _read_brush(args).stamp(on, args.at, args.radius, args.strength, args.angle, args.view, args.out, args.png)
+    _read_brush(args).stamp(on, args.at, args.radius, args.strength, args.angle, args.view, args.out, args.png,
+                            args.up_axis)
     dabs = len(args.at)
     print(f"wrote {args.out}" + (f" and {args.png}" if args.png else "") + f" ({dabs} dab{'s' * (dabs > 1)})")
     return 0

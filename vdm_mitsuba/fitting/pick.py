@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..axes import FILE_UP
-from ..config import PickConfig, view_vectors
+from ..config import PickConfig
 from ..errors import InputError
 from ..exchange.meshes import MeshFile, mesh_from_arrays, read_mesh_file
 from ..grid import grid_faces, vdm_to_vertices
@@ -37,13 +37,14 @@ from ..meshes import (
     vertex_normals,
     weld,
 )
-from ..stamp import NORMAL_RADIUS_FACTOR, VIEWS, area_normal, brush_frame
+from ..stamp import NORMAL_RADIUS_FACTOR, VIEWS, area_normal, brush_frame, screen_axes
 from ..vdm import zero_border
 from ..wording import Words, bare, hint, named, setting
 from .bake import UVError, bake_points, points_to_vdm, signed_areas
-from .frame import border_vertices, rotation
+from .frame import border_vertices
 from .host import BAND, Host, estimate_host
 from .mapping import topology_problem, worst_stretch
+from .ring import CROSSED, MOVED, SETTLED, band_misfit, resting_scale
 
 
 class PickInputs(NamedTuple):
@@ -95,17 +96,30 @@ def read_inputs(config: PickConfig, given: dict | None = None) -> PickInputs:
     input, for one that cannot be read, a base that does not match and faces that name none or
     do not exist; and for a centre farther than the radius from the surface."""
     given = given or {}
-    if "mesh" not in given and not config.mesh:
-        raise InputError("pick: expected a mesh (a .ply or .obj path, or a (vertices, faces) pair)")
-    mesh = _read_mesh(given.get("mesh"), config.mesh, "mesh")
-    base = _read_mesh(given.get("base"), config.base, "base") if "base" in given or config.base else None
-    if base is not None:
-        _check_base(base, mesh, config.base or "base")
+    mesh, base = read_sculpt_and_base(config, given, "pick")
     faces = None
     if "faces" in given or config.faces:
         faces = _read_faces(given.get("faces"), config.faces, mesh)
     check_centre(config, mesh if base is None else base)
-    return PickInputs(mesh, base, faces, FILE_UP.get(Path(config.mesh).suffix.lower(), "Z"))
+    return PickInputs(mesh, base, faces, auto_up(config.mesh))
+
+
+def auto_up(path: str) -> str:
+    """The up axis 'auto' stands for in the file ``path``: Y for an OBJ, Z otherwise."""
+    return FILE_UP.get(Path(path).suffix.lower(), "Z")
+
+
+def read_sculpt_and_base(config, given: dict, command: str) -> tuple[MeshFile, MeshFile | None]:
+    """The sculpt and the base (or None) ``config`` names (its ``mesh`` and ``base`` paths), or
+    ``given`` in memory instead; InputError, one line naming the input, for one that cannot be
+    read and a base that does not match."""
+    if "mesh" not in given and not config.mesh:
+        raise InputError(f"{command}: expected a mesh (a .ply or .obj path, or a (vertices, faces) pair)")
+    mesh = _read_mesh(given.get("mesh"), config.mesh, "mesh")
+    base = _read_mesh(given.get("base"), config.base, "base") if "base" in given or config.base else None
+    if base is not None:
+        _check_base(base, mesh, config.base or "base")
+    return mesh, base
 
 
 def _read_mesh(array, path: str, keyword: str) -> MeshFile:
@@ -218,18 +232,6 @@ def radius_given(config: PickConfig):
 
 # --- 3. the host at rest and the frame ---
 
-def screen_axes(view: str, up_axis: str, normal: np.ndarray) -> tuple[str, np.ndarray, np.ndarray]:
-    """The view's name (for 'auto', the numpad view looking most directly along -``normal``) and
-    its screen right and up in the file's axes: Blender's named views turned by the up axis."""
-    to_file = rotation(up_axis).T  # Blender's world axes (Z up) in the file's
-    named = {name: (to_file @ right, to_file @ up) for name, (right, up) in VIEWS.items()}
-    if view == "auto":
-        view = max(named, key=lambda name: float(np.cross(*named[name]) @ normal))  # towards the viewer
-    if view in named:
-        return view, *named[view]
-    right, up = view_vectors(view)
-    return view, np.asarray(right, float), np.asarray(up, float)
-
 
 def known_host(rest: np.ndarray, faces: np.ndarray, region: Region, frame_of) -> Host:
     """The host at rest from the base: ``rest`` (V, 3) radii from the centre, the frame of its area
@@ -256,8 +258,9 @@ def band_of(positions: np.ndarray, faces: np.ndarray, region: Region) -> np.ndar
 
 
 def estimated_host(positions: np.ndarray, mesh_faces: np.ndarray, edges: np.ndarray, region: Region,
-                   frame_of, fold: str) -> Host:
-    """The host at rest estimated from the band around the region (vdm_mitsuba.fitting.host)."""
+                   frame_of, fold: str, check_ring) -> Host:
+    """The host at rest estimated from the band around the region (vdm_mitsuba.fitting.host);
+    ``check_ring()`` once the band is seen not to fold (a fold is said as such, not as a crossing)."""
     index = np.full(len(positions), -1)
     index[region.vertices] = np.arange(len(region.vertices))
     faces = index[mesh_faces[region.faces]]
@@ -268,16 +271,64 @@ def estimated_host(positions: np.ndarray, mesh_faces: np.ndarray, edges: np.ndar
     facing = normals.sum(axis=0)
     if (normals[band_ring] @ facing <= 0).any():  # the ring at rest turns away from the band's own normal
         raise InputError(fold)
-    try:
-        host = estimate_host(positions[region.vertices], faces, edges, region.ring, positions[band], band_ring,
-                             normals, frame_of)
-    except UVError:
-        raise InputError(fold) from None
+    check_ring()
+    host = estimate_host(positions[region.vertices], faces, edges, region.ring, positions[band], band_ring,
+                         normals, frame_of)
     # the faces at rest beside the ring must face the brush plane, or the host folds over it there
     beside = mesh_faces[band[mesh_faces].all(axis=1) & np.isin(mesh_faces, region.vertices[region.ring]).any(axis=1)]
     if beside.size and (signed_areas((positions @ host.frame[:2].T)[beside]) <= 0).any():
         raise InputError(fold)
     return host
+
+
+def check_ring(positions: np.ndarray, rest: np.ndarray | None, faces: np.ndarray, border: np.ndarray,
+               region: Region, config: PickConfig) -> None:
+    """InputError when the region's ring is not at rest (vdm_mitsuba.fitting.ring): a radius whose
+    ring crosses the detail, said with the smallest radius whose ring stays at rest. A selection's
+    border is the artist's to choose, and is not checked."""
+    if config.faces:
+        return
+    if rest is not None:
+        moved = np.sqrt(((positions - rest) ** 2).sum(axis=1)) > MOVED
+        if not moved[region.vertices[region.ring]].any():
+            return
+        # the pieces of moved surface the region holds end where the dab's radius did
+        pieces = connected_pieces(len(moved), triangle_edges(faces), moved)
+        touched = np.unique(pieces[region.vertices[moved[region.vertices]]])
+        reach = float(np.sqrt((rest[np.isin(pieces, touched) & moved] ** 2).sum(axis=1)).max())
+        scale, how = reach * (1 + SETTLED), f"the sculpt moved the base's vertices on it up to {reach:.3g} radii out"
+    else:
+        normals = vertex_normals(positions, faces)
+        band = band_of(positions, faces, region)
+        misfit = band_misfit(positions[band], normals[band])
+        if misfit <= CROSSED:
+            return
+
+        def at_rest(scale: float) -> bool | None:
+            scaled = positions / scale
+            grown = radius_region(faces, np.sqrt((scaled ** 2).sum(axis=1)), border, False)
+            if border[grown.vertices].any():
+                return None
+            band = band_of(scaled, faces, grown)
+            return band_misfit(scaled[band], normals[band]) <= CROSSED
+
+        scale = resting_scale(at_rest)
+        how = f"the surface just outside it stands {misfit:.2g} radii off the host the band beyond continues"
+    if scale is None:
+        said = Words("no larger radius within the mesh has a ring at rest; pass ", hint("base", text="REST"),
+                     " (the mesh before the detail)")
+    else:
+        larger = _round_up(scale * config.radius)
+        said = Words("expected ", hint("radius", float(larger), larger), " or more, the smallest whose ring stays at "
+                     "rest")
+    raise InputError(Words(radius_given(config), f": the ring at that radius crosses the detail around at "
+                           f"{_words(config.at)} ({how}); ", said))
+
+
+def _round_up(value: float) -> str:
+    """``value`` rounded up to 3 significant digits, as the CLI takes it."""
+    digits = 2 - int(np.floor(np.log10(abs(value))))
+    return f"{np.ceil(value * 10 ** digits) / 10 ** digits:.{max(digits, 0)}f}"
 
 
 # --- 4, 5. the bake and the report ---
@@ -316,8 +367,10 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
         return brush_frame(normal, *screen_axes(config.view, up_axis, normal)[1:], angle)
 
     if rest is None:
-        host = estimated_host(positions, faces, edges, region, frame_of, fold)
+        host = estimated_host(positions, faces, edges, region, frame_of, fold,
+                              lambda: check_ring(positions, None, faces, border, region, config))
     else:
+        check_ring(positions, rest, faces, border, region, config)
         host = known_host(rest, faces, region, frame_of)
     view = screen_axes(config.view, up_axis, host.frame[2])[0]
     # 4. the bake: the sculpt in the frame, less the host's height; the ring exactly at rest

@@ -18,9 +18,10 @@ from ..config import COMMANDS, Command, FitConfig, RunConfig
 class Stage(NamedTuple):
     """One command: ``config`` its config's shape; ``check(config, given)`` reads and checks what
     the run reads (``given``: inputs in memory, by keyword) and returns it for the run;
-    ``run(config, folder, inputs, callback, threads, guide)`` makes the brush; ``finished(brush)``
+    ``run(config, folder, inputs, callback, threads, guide)`` makes the brush (harvest's: its list
+    of brushes, written into an output folder, ``callback`` saying each); ``finished(brush)``
     the line a recorded run's OUT.status.json says of it (None: the run writes its own status, as a
-    pick, a single bake, does)."""
+    pick, a single bake, and each of harvest's picks do)."""
 
     name: str
     config: Command
@@ -71,6 +72,12 @@ def _check_pick(config: RunConfig, given=None):
     return read_inputs(config.pick, given)
 
 
+def _check_harvest(config: RunConfig, given=None):
+    from ..fitting.harvest import read_sculpt
+
+    return read_sculpt(config.harvest, given)
+
+
 def _run_generate(config, folder, inputs=None, callback=None, threads=None, guide=None) -> Brush:
     from ..generating import generate_from_config
 
@@ -89,6 +96,14 @@ def _run_pick(config, folder, inputs=None, callback=None, threads=None, guide=No
     return pick_from_config(config, folder, inputs)
 
 
+def _run_harvest(config, folder, inputs=None, callback=None, threads=None, guide=None) -> list:
+    """Harvest's brushes, written into ``folder`` (an output folder; None: nothing written);
+    ``callback`` called with each line to say."""
+    from ..fitting.harvest import harvest_from_config
+
+    return harvest_from_config(config, folder, inputs, callback or (lambda line: None))
+
+
 def _fit_finished(brush: Brush) -> str:
     distance = brush.info["distance"]
     return f"distance to the target: mean {distance['mean']:.4g}, max {distance['max']:.4g} radii"
@@ -98,4 +113,5 @@ STAGES = {
     "generate": Stage("generate", COMMANDS["generate"], _check_generate, _run_generate, lambda brush: ""),
     "fit": Stage("fit", COMMANDS["fit"], _check_fit, _run_fit, _fit_finished),
     "pick": Stage("pick", COMMANDS["pick"], _check_pick, _run_pick, None),
+    "harvest": Stage("harvest", COMMANDS["harvest"], _check_harvest, _run_harvest, None),
 }
