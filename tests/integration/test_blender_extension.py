@@ -39,11 +39,19 @@ USER = "blender user ü"
 
 
 @pytest.fixture(scope="module")
-def extension(tmp_path_factory, tiny_model):
+def linux_zip(tmp_path_factory):
+    """The linux-x64 zip, as `vdm-mitsuba blender-extension --platform linux-x64` writes it."""
+    tmp = tmp_path_factory.mktemp("zips")
+    assert main(["blender-extension", "--out", str(tmp), "--platform", "linux-x64"]) == 0
+    (path,) = tmp.glob("*.zip")
+    return path
+
+
+@pytest.fixture(scope="module")
+def extension(tmp_path_factory, tiny_model, linux_zip):
     python = blender_python()
     tmp = tmp_path_factory.mktemp("extension")
-    assert main(["blender-extension", "--out", str(tmp), "--platform", "linux-x64"]) == 0
-    (zipped,) = tmp.glob("*.zip")
+    zipped = linux_zip
     guidance = tmp / "guidance" / "vdm-mitsuba"  # the text guidance: this checkout, as an artist's environment
     guidance.parent.mkdir()
     guidance.write_text(f'#!/bin/sh\nPYTHONPATH="{ROOT}" exec "{sys.executable}" -m vdm_mitsuba.cli "$@"\n')
@@ -130,14 +138,6 @@ def check_zip(path: Path, platform: str) -> int:
     size = path.stat().st_size
     assert size <= 150 * 2 ** 20, size
     return size
-
-
-@pytest.fixture(scope="module")
-def linux_zip(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("zips")
-    assert main(["blender-extension", "--out", str(tmp), "--platform", "linux-x64"]) == 0
-    (path,) = tmp.glob("*.zip")
-    return path
 
 
 def test_zip_holds_the_add_on_and_what_it_shares_with_the_package(linux_zip):
@@ -612,3 +612,22 @@ def test_the_same_brushes_with_numpy_1_26_and_2(linux_zip, tmp_path):
     for name in ("ear", "uvs", "picked", "ear_blender"):
         np.testing.assert_array_equal(read_exr(tmp_path / "1.26" / f"{name}.exr"),
                                       read_exr(tmp_path / "2" / f"{name}.exr"), err_msg=name)
+
+
+def test_save_to_library_runs_the_blender_application_the_add_on_names(tmp_path, monkeypatch, capsys):
+    """Inside the Blender application (whose Python has no bpy) the add-on names the application
+    in VDM_BLENDER, and blender-library runs it as `BLENDER --background --factory-startup
+    --python-exit-code 1 --python in_blender.py -- SPEC`. No Blender application here: a stand-in
+    checks those arguments, runs .venv-blender's Python on the script and prints a last line of its
+    own, as the application does."""
+    python = blender_python()
+    blender = tmp_path / "blender"
+    blender.write_text('#!/bin/sh\n[ "$1 $2 $3 $4 $5 $7" = "--background --factory-startup --python-exit-code 1 '
+                       f'--python --" ] || exit 9\n"{python}" "$6" "$7" "$8"\nstatus=$?\necho "Blender quit"\n'
+                       'exit $status\n')
+    blender.chmod(0o755)
+    monkeypatch.setenv("VDM_BLENDER", str(blender))
+    assert main(["blender-library", str(ROOT / "scenes" / "leaning_bump.exr"), "--out",
+                 str(tmp_path / "lib" / "brushes.blend")]) == 0
+    assert "added 'leaning_bump'" in capsys.readouterr().out
+    assert (tmp_path / "lib" / "brushes.blend").is_file()

@@ -153,5 +153,5 @@ def main(spec_path):
     sys.exit(2 if "error" in report else 0)
 
 
-if __name__ == "__main__":
-    main(sys.argv[1])
+if __name__ == "__main__":  # PYTHON -P in_blender.py SPEC, or BLENDER -b --python in_blender.py -- SPEC
+    main(sys.argv[sys.argv.index("--") + 1] if "--" in sys.argv else sys.argv[1])

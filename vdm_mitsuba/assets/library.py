@@ -111,6 +111,21 @@ class Library(NamedTuple):
     brushes: list[str]
 
 
+# The Blender application the extension runs in (bpy.app.binary_path; unset in the bpy module,
+# whose own Python has bpy): its Python has no bpy, so a library is written by that application.
+BLENDER_APP = "VDM_BLENDER"
+
+
+def blender_command(blender: str, script, spec) -> list:
+    """The command that runs ``script`` on ``spec`` in Blender: ``blender`` a Python with bpy, or
+    the application that BLENDER_APP names (in the background, its factory settings, a failure of
+    the script its exit status)."""
+    if blender == os.environ.get(BLENDER_APP):
+        return [blender, "--background", "--factory-startup", "--python-exit-code", "1", "--python", str(script),
+                "--", str(spec)]
+    return [blender, "-P", str(script), str(spec)]
+
+
 def find_blender_python() -> str:
     """The Python with Blender's ``bpy``: $VDM_BLENDER_PYTHON, else .venv-blender beside this
     package's checkout or in the current folder, else this Python if it has bpy."""
@@ -203,7 +218,7 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
         work = Path(work)
         exported = [export_brush(exr, work / f"{k}.exr", resolution, source=in_axes)["vdm"]
                     for k, exr in enumerate(brushes)]
-        python = find_blender_python()
+        python = os.environ.get(BLENDER_APP) or find_blender_python()
         entries = []
         for k, (exr, prompt, name) in enumerate(zip(brushes, prompts, names, strict=True)):
             vdm = read_exr(exported[k])
@@ -220,9 +235,10 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
             (work / "spec.json").write_text(json.dumps(spec))
             # a user folder of its own: a Blender started on the artist's would sync the wheels of the
             # extensions it finds enabled there, and remove those of one not yet saved as enabled
-            done = subprocess.run([python, "-P", assets.__file__, str(work / "spec.json")], capture_output=True,
+            done = subprocess.run(blender_command(python, assets.__file__, work / "spec.json"), capture_output=True,
                                   text=True, env=dict(os.environ, BLENDER_USER_RESOURCES=str(work / "blender")))
-            printed = done.stdout.strip().splitlines()  # assets.py's report is its last line
+            # assets.py's report is its last JSON line (Blender's application prints its own lines after it)
+            printed = [line for line in done.stdout.splitlines() if line.startswith("{")]
             report = json.loads(printed[-1]) if done.returncode in (0, 2) and printed else {}
             if "error" in report:
                 raise InputError(f"{out}: {report['error']}")

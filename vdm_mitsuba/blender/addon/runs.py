@@ -92,6 +92,8 @@ def command_line(step: list, guidance: str, errors: Path) -> tuple[list, dict]:
         env = {key: value for key, value in os.environ.items() if key not in ("PYTHONPATH", "PYTHONHOME")}
         return [guidance, *options], env
     env = dict(os.environ, PYTHONPATH=wheels_folder(), PYTHONNOUSERSITE="1")
+    if bpy.app.binary_path:  # the application (not the bpy module): blender-library runs it for its bpy
+        env["VDM_BLENDER"] = bpy.app.binary_path
     # -P: the run folder (its working folder) is not put on sys.path before the wheels
     return [sys.executable, "-P", "-m", "vdm_mitsuba.cli", *options], env
 
