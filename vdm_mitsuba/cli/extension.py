@@ -25,11 +25,28 @@ def add_extension_commands(commands) -> None:
                          help="se-sds reads the weighting syntax; sds and csd refuse it")
 
 
+def command_flags() -> dict:
+    """The flags of the commands the Blender add-on runs (blender.extension.ADDON_COMMANDS; "" the
+    CLI's own, --error-json) by keyword, as this CLI's parser has them: built.json carries them,
+    and the add-on writes its command lines from them."""
+    from ..blender.extension import ADDON_COMMANDS
+    from . import build_parser, command_parsers
+
+    def flags(parser) -> dict:
+        found = {}
+        for action in parser._actions:
+            if action.option_strings and action.dest != "help":
+                found.setdefault(action.dest, action.option_strings[0])
+        return found
+
+    parser = build_parser()
+    return {"": flags(parser), **{name: flags(command_parsers(parser)[name]) for name in ADDON_COMMANDS}}
+
+
 def run_blender_extension(args) -> int:
     from ..blender.extension import build_extension
-    from . import build_parser  # the extension's command lines are this CLI's
 
-    for path in build_extension(args.out, args.platform, args.wheels, parser=build_parser()):
+    for path in build_extension(args.out, command_flags(), args.platform, args.wheels):
         print(f"wrote {path} ({path.stat().st_size / 2 ** 20:.0f} MB)")
     print("in Blender: drag the zip for your platform into the window, or Preferences > Get Extensions > "
           "Install from Disk")
