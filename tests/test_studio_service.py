@@ -188,7 +188,11 @@ def test_the_docs_example_queues_a_leaned_spike_and_evaluates_it(tmp_path, tiny_
     assert np.array_equal(read_exr(run.folder / "init.exr"), lean(spike_vdm(16), 0.0, 0.6))
 
 
-OPEN_BOUNDS = {("lr", 0), ("cfg_scale", 0), ("final_share", 0)}  # the CLI refuses the bound itself
+def open_bounds(command: str, keyword: str) -> set:
+    """The bounds of ``keyword`` the CLI refuses itself (its option's open limits)."""
+    option = next((o for o in run_options(command) if o.keyword == keyword), None)
+    return set() if option is None else {bound for bound, is_open in zip(option.limits, option.open, strict=True)
+                                         if is_open}
 
 
 def run_keywords(command: str) -> set:
@@ -216,7 +220,7 @@ def test_each_fields_limits_are_the_clis(command, keyword, tiny_model):
             continue
         with pytest.raises(InputError):
             run(bound + past)
-        if (keyword, bound) not in OPEN_BOUNDS:
+        if bound not in open_bounds(command, keyword):
             run(bound)
 
 

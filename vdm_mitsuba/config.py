@@ -373,7 +373,7 @@ class GuidanceConfig:
     model: str = option(DEFAULT_MODEL, "--model", "Diffusion model", "Stable Diffusion hub id or local diffusers "
                         "folder")
     cfg_scale: float = option(100.0, "--cfg-scale", "Guidance scale (CFG)", "classifier-free guidance scale",
-                              limits=(0, MAX_CFG_SCALE))
+                              limits=(0, MAX_CFG_SCALE), open=(True, False))
     use_template: bool = option(True, "--no-template", "Prompt as written (no template)", "use the prompt as "
                                 "given, without the authors' 'a DSLR normal map of a ...' template", invert=True)
     negative_prompt: str = option(NEGATIVE_PROMPT, "--negative-prompt", "Negative prompt", "unconditional prompt")
@@ -540,6 +540,7 @@ class RunOption(NamedTuple):
     choices: tuple | None
     invert: bool  # a switch: given, it sets the field to False
     limits: tuple  # (lowest, highest) value the command accepts; None for no limit
+    open: tuple = (False, False)  # whether each limit itself is refused
 
     def parse(self, text: str):
         """The keyword's value written as ``text`` (a prompt file's override, a form's field, a
@@ -584,9 +585,10 @@ def run_options(command: str) -> list[RunOption]:
             if spec is None:
                 continue
             default = COMMANDS[command].defaults.get(section, {}).get(f.name, f.default)
-            limits = COMMANDS[command].limits.get(section, {}).get(f.name, spec.limits)
+            limits = COMMANDS[command].limits.get(section, {}).get(f.name)  # the command's own, closed
+            limits, open_ = (spec.limits, spec.open) if limits is None else (limits, (False, False))
             options.append(RunOption(flag_keyword(spec.flag), spec.flag, section, f.name, f.type, default, spec.label,
-                                     spec.help, spec.choices, spec.invert, limits))
+                                     spec.help, spec.choices, spec.invert, limits, open_))
     return options
 
 
