@@ -133,29 +133,31 @@ class NormalRenderer:
                                                                              up=[0, 0, 1])}
         self.scene = mi.load_dict({"type": "scene", "integrator": {"type": "aov", "aovs": "nn:sh_normal"},
                                    "sensor": sensor, "mesh": mesh})
-        self.params = mi.traverse(self.scene)
-        self._integrator, self._sensor = self.scene.integrator(), self.scene.sensors()[0]
+        self.params = params = mi.traverse(self.scene)
+        scene, integrator, sensor = self.scene, self.scene.integrator(), self.scene.sensors()[0]
+        r = np.arange(resolution)
+        view, row, col, channel = np.meshgrid(np.arange(views), r, r, np.arange(3), indexing="ij")
+        order = mi.UInt32(((row * views * resolution + view * resolution + col) * 3 + channel).ravel())
 
+        # The wrapped function closes over the scene's parts, never over self: a cycle through
+        # self would leave the scene (its Embree BVH, Dr.Jit buffers) to Python's cyclic GC, which
+        # frees it whenever, on whichever thread collects (tqdm's monitor, a server's worker),
+        # while this thread's Dr.Jit work may still use the memory (issue 33's heap corruption).
         @dr.wrap(source="torch", target="drjit")
         def render_drjit(vertices, normals, seed):
             # A fresh Point3f built from the wrapped tensor keeps the AD link (SPEC section 4).
             if vertices is not None:
-                self.params["mesh.vertex_positions"] = dr.ravel(mi.Point3f(vertices[:, 0], vertices[:, 1],
-                                                                           vertices[:, 2]))
+                params["mesh.vertex_positions"] = dr.ravel(mi.Point3f(vertices[:, 0], vertices[:, 1], vertices[:, 2]))
             if normals is not None:  # set with the positions, so Mitsuba keeps them (no recompute)
-                self.params["mesh.vertex_normals"] = dr.ravel(mi.Normal3f(normals[:, 0], normals[:, 1], normals[:, 2]))
-            self.params.update()
+                params["mesh.vertex_normals"] = dr.ravel(mi.Normal3f(normals[:, 0], normals[:, 1], normals[:, 2]))
+            params.update()
             # Plain AD through one render, not mi.render's custom op: that re-renders the
             # adjoint with other sample positions, so the gradient would not be the one of
             # the image the loss saw (and each backward would cost a second render).
-            film = self._integrator.render(self.scene, self._sensor, seed=seed, spp=1)  # (R, N R, 3)
+            film = integrator.render(scene, sensor, seed=seed, spp=1)  # (R, N R, 3)
             # Reorder to (N, R, R, 3) on the Dr.Jit side: dr.wrap hands back gradients of a
             # torch-side permute without their strides, which scrambles them.
-            return mi.TensorXf(dr.gather(mi.Float, film.array, self._order), (views, resolution, resolution, 3))
-
-        r = np.arange(resolution)
-        view, row, col, channel = np.meshgrid(np.arange(views), r, r, np.arange(3), indexing="ij")
-        self._order = mi.UInt32(((row * views * resolution + view * resolution + col) * 3 + channel).ravel())
+            return mi.TensorXf(dr.gather(mi.Float, film.array, order), (views, resolution, resolution, 3))
 
         self._render = render_drjit
 
