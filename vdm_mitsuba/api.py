@@ -101,10 +101,12 @@ def fit(target, *, config=None, out=None, half: bool = False, snapshot_every: in
     outputs = _folder(out, half, snapshot_every, checkpoint, resume)
     if in_memory is not None and out is not None:  # written beside the brush and read back, so OUT.toml reproduces it
         check_run("fit", run_config)  # before anything is written
-        run_config = resolve_config("fit", str(_write_target(Path(out), target)), config, source, **options)
-        in_memory = None
-    return recorded_run("fit", run_config, outputs, None, callback, recorded_threads(config, source), in_memory,
-                        preview=False)
+    with outputs.hold():  # the target written beside the brush is the run's too
+        if in_memory is not None and out is not None:
+            run_config = resolve_config("fit", str(_write_target(Path(out), target)), config, source, **options)
+            in_memory = None
+        return recorded_run("fit", run_config, outputs, None, callback, recorded_threads(config, source), in_memory,
+                            preview=False)
 
 
 def _write_target(out: Path, target) -> Path:
@@ -142,8 +144,6 @@ def pick(mesh=None, *, config=None, out=None, half: bool = False, **options) -> 
     largest distance from the brush plane over the region, radii), 'stretch' (the map's worst
     stretch) and 'distance' (of the baked brush to the region: mean, max; radii).
     """
-    from dataclasses import replace
-
     given = {}
     if mesh is not None and not isinstance(mesh, (str, Path)):
         given["mesh"], mesh = mesh, ""
@@ -162,6 +162,14 @@ def pick(mesh=None, *, config=None, out=None, half: bool = False, **options) -> 
     run_config = resolve_config("pick", None if mesh is None else str(mesh), tables, source, **options)
     outputs = _folder(out, half, 0, None, False)
     inputs = check_run("pick", run_config, given)
+    with outputs.hold():
+        return _pick(run_config, outputs, inputs, given)
+
+
+def _pick(run_config, outputs: RunFolder, inputs, given: dict) -> Brush:
+    """vm.pick once its inputs are read, under the output's hold."""
+    from dataclasses import replace
+
     if not given:
         return pick_from_config(run_config, outputs, inputs)
     brush = pick_from_config(run_config, _folder(None, False, 0, None, False), inputs)

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import axes as axis_presets
 from .config import RunConfig
-from .errors import InputError
+from .errors import InputError, WriteFailed
 from .evaluation import SIZE, VIEWS
 from .exchange.atomic import atomic_path, check_output_path
 from .exchange.images import read_exr, write_exr
@@ -76,18 +76,24 @@ class Brush:
 
     def save(self, path, half: bool = False) -> Path:
         """Writes PATH.exr (float32, or half) and its settings as PATH.toml beside it, each atomically;
-        the EXR last, so it appears only when everything else worked. A stale PATH.toml of another
-        brush is removed when this one has no settings."""
+        the brush first, so no TOML names a brush that is not there: one the brush could not be
+        written beside is removed (WriteFailed is raised on), as is a stale PATH.toml of another
+        brush when this one has no settings."""
         path = check_output_path(path)
         if path.suffix.lower() != ".exr":
             raise InputError(f"{path}: expected a file name ending in .exr")
-        if self.config is not None:
-            result = {key: self.info[key] for key in RESULT_KEYS if key in self.info}
-            with atomic_path(path.with_suffix(".toml")) as tmp:
-                tmp.write_text(self.config.to_toml(result))
-        else:
-            path.with_suffix(".toml").unlink(missing_ok=True)
+        settings = path.with_suffix(".toml")
         write_exr(path, self.vdm, half=half)
+        try:
+            if self.config is None:
+                settings.unlink(missing_ok=True)
+            else:
+                result = {key: self.info[key] for key in RESULT_KEYS if key in self.info}
+                with atomic_path(settings) as tmp:
+                    tmp.write_text(self.config.to_toml(result))
+        except WriteFailed:
+            settings.unlink(missing_ok=True)  # another brush's: the one written has none now
+            raise
         self.path = path
         return path
 

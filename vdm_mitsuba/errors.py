@@ -61,6 +61,15 @@ class InputError(ValueError):
                 "words": self.words.fields()}
 
 
+class WriteFailed(InputError):
+    """A file could not be written (a full disk, a missing permission): one line naming the file and
+    the OS's reason, as a bad input is, but the command exits 1 (nothing was wrong with the input)."""
+
+    @classmethod
+    def of(cls, path, reason: str) -> "WriteFailed":
+        return cls(f"{path}: could not be written ({reason})", value=str(path))
+
+
 class NonFiniteGradients(InputError):
     """Most recent iterations had NaN or Inf gradients (usually fp16/bf16 overflow): the run stops."""
 
@@ -135,9 +144,9 @@ def speaking(name: Namer | None):
 
 def exit_status(name: str, work: Callable[[], int], to_continue: str, after_ctrl_c: str, parser=None,
                 refused: Callable[[InputError], object] | None = None) -> int:
-    """Runs ``work`` and returns its status; a bad input (2) or a stop (130) is reported on stderr
-    as one line starting with ``name``. ``to_continue`` says how to go on after a saved stop,
-    ``after_ctrl_c`` what is left after an immediate one; ``parser`` (argparse) names the flags
+    """Runs ``work`` and returns its status; a bad input (2), a write that failed (1) or a stop
+    (130) is reported on stderr as one line starting with ``name``. ``to_continue`` says how to go on after a saved
+    stop, ``after_ctrl_c`` what is left after an immediate one; ``parser`` (argparse) names the flags
     in errors and notes (``flag_names``); ``refused`` is also given a bad input (the CLI writes its
     fields for --error-json)."""
     names = None if parser is None else flag_names(parser)
@@ -148,7 +157,7 @@ def exit_status(name: str, work: Callable[[], int], to_continue: str, after_ctrl
         print(f"{name}: error: {err if names is None else err.worded(names)}", file=sys.stderr)
         if refused is not None:
             refused(err)
-        return 2
+        return 1 if isinstance(err, WriteFailed) else 2
     except Interrupted as stop:
         print(f"{name}: {stop}; {to_continue}", file=sys.stderr)
         return 130

@@ -1,17 +1,22 @@
-"""Output paths checked before a run and files replaced whole: a crash or Ctrl-C never leaves a
-half-written file."""
+"""Output paths checked before a run and files replaced whole: a crash, Ctrl-C or a full disk never
+leaves a half-written file, and a write the OS refuses is one line naming the file and the reason."""
 import contextlib
+import errno
 import os
 import tempfile
 from pathlib import Path
 
-from ..errors import InputError
+from ..errors import InputError, WriteFailed
 
 
 def check_output_path(path) -> Path:
     """``path`` as a Path whose folder exists or can be made (``atomic_path`` makes it); raises
-    InputError when a part of it is a file or the nearest folder that exists is not writable."""
+    InputError when it is a folder, a part of it is a file or the nearest folder that exists is not
+    writable."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: expected a file to write, found a folder ({os.strerror(errno.EISDIR)})",
+                         value=str(path))
     existing = next(p for p in path.parents if p.exists())
     if not existing.is_dir():
         raise InputError(f"{path}: {existing} is a file, not a folder")
@@ -31,18 +36,22 @@ def new_folder(path) -> Path | None:
 def atomic_path(path):
     """Yields a temporary path beside ``path`` that replaces it only if the block finishes.
 
-    A crash or Ctrl-C inside the block leaves neither a half-written file nor the temporary one.
+    A crash or Ctrl-C inside the block leaves neither a half-written file nor the temporary one;
+    an OSError (a full disk, a missing permission) is raised as WriteFailed naming ``path``.
     """
     path = check_output_path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would hide the result from other users
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+        os.close(fd)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would hide the result from other users
         yield Path(tmp)
         os.replace(tmp, path)
+    except OSError as err:
+        raise WriteFailed.of(path, err.strerror or str(err)) from None
     finally:
-        if os.path.exists(tmp):
+        if tmp is not None and os.path.exists(tmp):
             os.remove(tmp)

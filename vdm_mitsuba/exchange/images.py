@@ -4,6 +4,7 @@ Blender's VDM Brush Baker writes square RGB EXRs with ZIP compression, half floa
 and float32 optionally (SPEC section 3); we write float32 by default so nothing is rounded.
 """
 import contextlib
+import errno
 import io
 import os
 import struct
@@ -14,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, WriteFailed
 from ..vdm import check_vdm
 from .atomic import atomic_path
 
@@ -30,8 +31,17 @@ def write_exr(path, vdm: np.ndarray, half: bool = False) -> Path:
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     with atomic_path(path) as tmp:
         with OpenEXR.File(header, {"RGB": pixels}) as exr:
-            exr.write(str(tmp))
+            try:
+                exr.write(str(tmp))
+            except RuntimeError as err:  # OpenEXR's for any failed write: the OS's reason is in its text
+                raise WriteFailed.of(path, os_reason(str(err))) from None
     return Path(path)
+
+
+def os_reason(message: str) -> str:
+    """The OS's reason (``strerror``: "No space left on device") a library's error ``message``
+    quotes, else the message itself."""
+    return next((os.strerror(code) for code in sorted(errno.errorcode) if os.strerror(code) in message), message)
 
 
 def read_exr(path) -> np.ndarray:

@@ -13,9 +13,11 @@ the reason (the InputError's fields); the exception is raised on. A bad input fo
 first iteration (the checks, the model, the device) is a refusal: the status is left as it was
 before the run, as everything else is.
 """
+import contextlib
+
 from ..brush import Brush
 from ..config import RunConfig
-from ..errors import InputError, Interrupted
+from ..errors import InputError, Interrupted, WriteFailed
 from ..runs.folder import DONE, FAILED, INTERRUPTED, RUNNING, Callback, RunFolder
 
 
@@ -29,11 +31,17 @@ def recorded_run(command: str, config: RunConfig, folder: RunFolder, guide=None,
     target given in memory (a vdm_mitsuba.fitting.targets.Target), else read from the config;
     ``preview``: write OUT.png when done. A folder without an EXR keeps no status. Returns the
     brush; for a fit, the status's message says how far it lies from the target."""
-    from ..fitting.run import fit_from_config
-    from ..generating import generate_from_config
     from .checks import check_run
 
     read = check_run(command, config)  # fit's target, read once
+    with folder.hold():  # before anything of the folder is read or written
+        return _recorded(command, config, folder, guide, callback, threads, target, preview, read)
+
+
+def _recorded(command, config, folder, guide, callback, threads, target, preview, read) -> Brush:
+    from ..fitting.run import fit_from_config
+    from ..generating import generate_from_config
+
     total = config.optim.iterations
     recording = folder.vdm is not None
     before = folder.status() if recording else None
@@ -67,11 +75,13 @@ def recorded_run(command: str, config: RunConfig, folder: RunFolder, guide=None,
     except Exception as err:
         if not recording:
             raise
-        if isinstance(err, InputError) and latest["iteration"] == 0:  # refused before it began: as it was
-            folder.put_status(before)
-            raise
+        refused = isinstance(err, InputError) and not isinstance(err, WriteFailed) and latest["iteration"] == 0
         reason = err.fields() if isinstance(err, InputError) else {"message": f"{type(err).__name__}: {err}"}
-        folder.write_status(FAILED, **latest, total=total, message=reason["message"], reason=reason)
+        with contextlib.suppress(WriteFailed):  # where it can still be written (a full disk: err says so)
+            if refused:  # refused before it began: as it was
+                folder.put_status(before)
+            else:
+                folder.write_status(FAILED, **latest, total=total, message=reason["message"], reason=reason)
         raise
     if recording:
         folder.clear_stop()  # a stop asked for as it ended is not the next run's

@@ -17,6 +17,7 @@ import signal
 import socket
 import threading
 import tomllib
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, NamedTuple
@@ -25,13 +26,14 @@ import numpy as np
 
 from ..brush import Brush
 from ..config import RunConfig
-from ..errors import InputError, Interrupted
+from ..errors import InputError, Interrupted, WriteFailed
 from ..exchange.atomic import atomic_path, check_output_path
 from ..exchange.images import write_exr, write_png
 from ..grid import grid_faces, vdm_to_vertices
 from ..initial import initial_vdm, load_mask
 from ..vdm import resample
 from ..wording import Words, bare
+from .hold import hold
 
 # callback(iteration, loss, brush so far) -> False to stop the run (its checkpoint saved)
 Callback = Callable[[int, float, Brush], object]
@@ -123,6 +125,12 @@ class RunFolder:
     def stop_path(self) -> Path | None:
         return None if self.vdm is None else self.vdm.with_suffix(STOP_SUFFIX)
 
+    def hold(self):
+        """Holds this folder for the block (vdm_mitsuba.runs.hold): a second run into it is refused.
+        Its brush, snapshots, checkpoint and status are written only under it."""
+        held = self.vdm if self.vdm is not None else self.checkpoint
+        return contextlib.nullcontext() if held is None else hold(held)
+
     def request_stop(self) -> None:
         """Asks the run of this folder, in whatever process, to stop after its iteration (checkpoint saved)."""
         self.stop_path.touch()
@@ -174,11 +182,22 @@ class RunFolder:
             tmp.write_text(json.dumps(status._asdict()))
 
     def status(self) -> Status | None:
-        """The run's last written status, or None before it has one."""
+        """The run's last written status, or None before it has one; one that cannot be read is
+        bad input (``damaged``): it is left as it is."""
+        if self.status_path is None or not self.status_path.is_file():
+            return None
         try:
             return Status(**json.loads(self.status_path.read_text()))
-        except (OSError, TypeError, ValueError):
-            return None
+        except (OSError, TypeError, ValueError) as err:
+            raise damaged(self.status_path, "status file", err,
+                          Words("delete it to run into ", bare("out"), " again")) from None
+
+
+def damaged(path: Path, kind: str, err: Exception, remedy: Words) -> InputError:
+    """A run folder's file that cannot be read (cut short by a full disk or a copy that stopped, or
+    corrupt), as bad input: the file, what is wrong, and ``remedy``; the file stays for the user."""
+    return InputError(Words(f"{path}: a damaged {kind} ({type(err).__name__}: {err}); ", remedy,
+                            f" (the {kind} is left as it is)"), value=str(path))
 
 
 def build_optimisation(config: RunConfig, loss_term):
@@ -235,9 +254,9 @@ def run_threads(folder: RunFolder, threads: int | None = None) -> int:
     import torch
 
     if folder.resume and folder.checkpoint is not None and folder.checkpoint.is_file():
-        with np.load(folder.checkpoint) as saved:
-            if "threads" in saved.files:
-                return int(saved["threads"])
+        saved = read_checkpoint(folder.checkpoint)
+        if "threads" in saved:
+            return int(saved["threads"])
     return threads or torch.get_num_threads()
 
 
@@ -246,21 +265,39 @@ def save_checkpoint(path: Path, run, config: RunConfig, threads: int) -> None:
         np.savez(f, config=np.array(config.to_toml()), threads=np.array(threads), **run.state_dict())
 
 
-def load_checkpoint(path: Path, run, config: RunConfig) -> None:
+def read_checkpoint(path: Path) -> dict:
+    """The arrays of checkpoint ``path`` (its config a TOML string); a cut or corrupt one is bad input."""
     if not path.is_file():
         raise InputError(Words(bare("resume"), f": no checkpoint at {path}"))
-    with np.load(path) as saved:
-        state = {key: saved[key] for key in saved.files if key != "threads"}  # read by run_threads
-    saved = RunConfig.from_dict(tomllib.loads(str(state.pop("config"))), str(path))
+    try:
+        with np.load(path) as saved:
+            return {key: saved[key] for key in saved.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:  # numpy's and zipfile's words for it
+        raise damaged_checkpoint(path, err) from None
+
+
+def damaged_checkpoint(path: Path, err: Exception) -> InputError:
+    return damaged(path, "checkpoint", err, Words("run without ", bare("resume"), " to start again"))
+
+
+def load_checkpoint(path: Path, run, config: RunConfig) -> None:
+    state = read_checkpoint(path)
+    state.pop("threads", None)  # read by run_threads
+    try:
+        saved = RunConfig.from_dict(tomllib.loads(str(state.pop("config"))), str(path))
+    except (KeyError, tomllib.TOMLDecodeError) as err:
+        raise damaged_checkpoint(path, err) from None
     if saved.to_dict() != config.to_dict():
         diffs = [f"{name} {old!r} -> {new!r}" for name, old, new in config.differences(saved)]
         raise InputError(Words(bare("resume"), f": checkpoint {path} was made with a different config: "
                                f"{'; '.join(diffs)}"))
-    run.load_state_dict(state)
+    try:
+        run.load_state_dict(state)
+    except (KeyError, ValueError) as err:
+        raise damaged_checkpoint(path, err) from None
 
 
 def write_snapshot(folder: Path, run) -> None:
-    folder.mkdir(parents=True, exist_ok=True)  # OUT.exr's own folder is made as needed too
     name = f"iter_{run.iteration:06d}"
     write_exr(folder / f"{name}.exr", run.vdm())
     if run.last_normals is not None:  # the views of the last iteration, side by side
@@ -292,9 +329,15 @@ def stop_requests():
 
 def run_job(config: RunConfig, loss_term, outputs: RunFolder, callback: Callback | None = None) -> Brush:
     """Runs the optimisation with snapshots, checkpoints and ``callback``, writes the outputs and
-    returns the brush. A stop (signal, stop file, or ``callback`` returning False) saves the
-    checkpoint and raises ``Interrupted`` carrying the brush so far. Torch's thread count the run is under
-    (``torch_threads``) is recorded in its checkpoints and ``brush.info['threads']``."""
+    returns the brush, all under the folder's hold (``RunFolder.hold``). A stop (signal, stop file,
+    or ``callback`` returning False) saves the checkpoint and raises ``Interrupted`` carrying the
+    brush so far. Torch's thread count the run is under (``torch_threads``) is recorded in its
+    checkpoints and ``brush.info['threads']``."""
+    with outputs.hold():
+        return _run_held(config, loss_term, outputs, callback)
+
+
+def _run_held(config: RunConfig, loss_term, outputs: RunFolder, callback: Callback | None) -> Brush:
     import torch
 
     threads = torch.get_num_threads()
@@ -333,7 +376,8 @@ def run_job(config: RunConfig, loss_term, outputs: RunFolder, callback: Callback
             raise
         except Exception:
             if run.iteration > 0 and outputs.checkpoint is not None:
-                save_checkpoint(outputs.checkpoint, run, config, threads)  # a crash loses no finished iteration
+                with contextlib.suppress(WriteFailed):  # a full disk: the error raised on says so
+                    save_checkpoint(outputs.checkpoint, run, config, threads)  # a crash loses no finished iteration
             raise
     brush = brush_so_far()
     if outputs.vdm is not None:

@@ -96,7 +96,11 @@ class Run:
     @classmethod
     def load(cls, folder: Path) -> "Run":
         run = cls(**json.loads((folder / "run.json").read_text()), folder=folder)
-        status = run.outputs.status()
+        try:
+            status = run.outputs.status()
+        except InputError as err:  # a damaged status file: the run is shown failed, with why
+            status = None
+            run.state, run.message = FAILED, str(err)
         if status is not None:
             run.state, run.iteration, run.total, run.message, run.reason = status.state, status.iteration, \
                 status.total, status.message, status.reason
