@@ -11,6 +11,7 @@ as underscores (``--render-res`` -> ``render_res``, ``--lambda`` -> ``lam``), wi
 defaults and checks (vdm_mitsuba.config.run_options). Bad input raises ``InputError``; a stop
 raises ``Interrupted``. Nothing here prints or exits: the CLI does.
 """
+import contextlib
 import inspect
 from pathlib import Path
 
@@ -32,6 +33,7 @@ from .jobs.checks import check_run
 from .jobs.recorded import recorded_run
 from .jobs.stages import STAGES, check_target
 from .runs.folder import Callback, RunFolder
+from .runs.hold import hold
 from .wording import Words, hint
 
 
@@ -102,10 +104,12 @@ def fit(target, *, config=None, out=None, half: bool = False, snapshot_every: in
     outputs = _folder(out, half, snapshot_every, checkpoint, resume)
     if in_memory is not None and out is not None:  # written beside the brush and read back, so OUT.toml reproduces it
         check_run("fit", run_config)  # before anything is written
-        run_config = resolve_config("fit", str(_write_target(Path(out), target)), config, source, **options)
-        in_memory = None
-    return recorded_run("fit", run_config, outputs, None, callback, recorded_threads(config, source), in_memory,
-                        preview=False)
+    with outputs.hold():  # the target written beside the brush is the run's too
+        if in_memory is not None and out is not None:
+            run_config = resolve_config("fit", str(_write_target(Path(out), target)), config, source, **options)
+            in_memory = None
+        return recorded_run("fit", run_config, outputs, None, callback, recorded_threads(config, source), in_memory,
+                            preview=False)
 
 
 def _write_target(out: Path, target) -> Path:
@@ -143,8 +147,6 @@ def pick(mesh=None, *, config=None, out=None, half: bool = False, **options) -> 
     largest distance from the brush plane over the region, radii), 'stretch' (the map's worst
     stretch) and 'distance' (of the baked brush to the region: mean, max; radii).
     """
-    from dataclasses import replace
-
     given = {}
     if mesh is not None and not isinstance(mesh, (str, Path)):
         given["mesh"], mesh = mesh, ""
@@ -163,6 +165,14 @@ def pick(mesh=None, *, config=None, out=None, half: bool = False, **options) -> 
     run_config = resolve_config("pick", None if mesh is None else str(mesh), tables, source, **options)
     outputs = _folder(out, half, 0, None, False)
     inputs = check_run("pick", run_config, given)
+    with outputs.hold():
+        return _pick(run_config, outputs, inputs, given)
+
+
+def _pick(run_config, outputs: RunFolder, inputs, given: dict) -> Brush:
+    """vm.pick once its inputs are read, under the output's hold."""
+    from dataclasses import replace
+
     if not given:
         return pick_from_config(run_config, outputs, inputs)
     brush = pick_from_config(run_config, _folder(None, False, 0, None, False), inputs)
@@ -213,7 +223,8 @@ def harvest(mesh=None, *, config=None, out=None, say=None, **options) -> list:
     if out is not None:
         out = check_folder(out)
     inputs = check_run("harvest", run_config, given)
-    return STAGES["harvest"].run(run_config, out, inputs, say or (lambda line: None))
+    with contextlib.nullcontext() if out is None else hold(out):  # one harvest per folder, as one run per brush
+        return STAGES["harvest"].run(run_config, out, inputs, say or (lambda line: None))
 
 
 def _numbers(value, count: int):
