@@ -339,7 +339,9 @@ def check_folder(out) -> Path:
 def write_folder(harvested: list, inputs: PickInputs, config: HarvestConfig, out: Path, stem: str, say) -> list:
     """Writes each brush (NAME.exr, .toml, .png), the contact sheet, the index and the library into
     ``out`` (a folder not there yet, or empty), all of it first into a folder beside it, so that a
-    failure leaves nothing; ``say(line)`` as each brush is written. Returns the index's rows."""
+    failure leaves nothing; ``say(line)`` as each brush is written. The previews and the sheet only
+    where VTK can render them (not in the Blender extension's runs, which draw their own thumbnails).
+    Returns the index's rows."""
     import json
     import os
     import shutil
@@ -347,7 +349,7 @@ def write_folder(harvested: list, inputs: PickInputs, config: HarvestConfig, out
     from ..assets.library import write_library
     from ..brush import Brush
     from ..exchange.images import write_png
-    from ..preview import contact_sheet
+    from ..preview import can_render, contact_sheet
     from ..runs.folder import RunFolder
     from ..vdm import resample
     from .run import PICK_PREVIEW, save_pick
@@ -357,7 +359,7 @@ def write_folder(harvested: list, inputs: PickInputs, config: HarvestConfig, out
     shutil.rmtree(partial, ignore_errors=True)
     partial.mkdir(parents=True)
     try:
-        rows, sheets = [], []
+        rows, sheets, renders = [], [], can_render()
         for item in harvested:
             detail, brush = item
             save_pick(brush, RunFolder(partial / f"{detail.name}.exr"))
@@ -366,14 +368,17 @@ def write_folder(harvested: list, inputs: PickInputs, config: HarvestConfig, out
             rows.append({"name": detail.name, "at": list(detail.at), "radius": detail.radius,
                          "height": detail.height, "view": brush.config.pick.view,
                          "distance": brush.info["distance"], "round_trip": trip})
-            small = Brush(resample(brush.vdm, min(brush.resolution, PICK_PREVIEW)))
-            sheets.append(small.preview(views=1, columns=1)[None])
+            if renders:
+                small = Brush(resample(brush.vdm, min(brush.resolution, PICK_PREVIEW)))
+                sheets.append(small.preview(views=1, columns=1)[None])
             trip_words = "" if trip is None else (f"; stamped back where found, {trip['mean']:.4f} / "
                                                   f"{trip['max']:.4f} radii from the sculpt")
-            say(f"wrote {out / detail.name}.exr, .toml and .png: at ({', '.join(f'{c:.4g}' for c in detail.at)}), "
+            written = ".toml and .png" if renders else ".toml"
+            say(f"wrote {out / detail.name}.exr, {written}: at ({', '.join(f'{c:.4g}' for c in detail.at)}), "
                 f"radius {detail.radius:.4g}, {detail.height:.3g} radii high, view {brush.config.pick.view}"
                 f"{trip_words}")
-        write_png(partial / "contact_sheet.png", contact_sheet(np.concatenate(sheets), min(4, len(sheets))))
+        if renders:
+            write_png(partial / "contact_sheet.png", contact_sheet(np.concatenate(sheets), min(4, len(sheets))))
         (partial / "index.json").write_text(json.dumps({"sculpt": config.mesh, "base": config.base,
                                                         "brushes": rows}, indent=1))
         (partial / "index.md").write_text(index_table(rows))
