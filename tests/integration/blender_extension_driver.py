@@ -244,6 +244,8 @@ def main(spec_path):
 
     # 7. brush from selection (before the background runs, which must still run as Blender quits)
     report["selection"] = brush_from_selection(out)
+    # 7b. brushes from details: a Multires sculpt through harvest
+    report["details"] = brushes_from_details(arrays)
 
     # 8. no brush replaces another: the same object sculpted, brushed, sculpted anew and brushed
     # again gives two brushes; the same EXR imported again (changed on disk) updates its own brush
@@ -436,11 +438,78 @@ def brush_from_selection(out: Path) -> dict:
     # the screen axes Blender's strokes use (blender_dab.view_axes: the inverse perspective matrix)
     right, up = blender_dab.view_axes(area.spaces.active.region_3d)
     report["viewport"].update(right=right, up=up)
+    # the cap unturned (moved and scaled still): in top view the brush's axes are the dab's, so the
+    # brush is the dabbed VDM; the cursor at the dab's centre on the host at rest, on the sculpted
+    # surface above that centre, and away from the selection
+    bpy.ops.object.mode_set(mode="OBJECT")
+    obj.rotation_euler = (0.0, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    transform = np.array(obj.matrix_world)
+    normal = location / np.linalg.norm(location)  # the sphere's, at the dab
+    hit, top, *_ = obj.ray_cast(tuple(location + 2 * normal), tuple(-normal))
+    assert hit
+    cursors = {"at rest": location, "on top": np.array(top), "away": location + 0.9 * np.array([1.0, -1.0, 0.0])}
+    report["dabbed"] = {"centre": (transform[:3, :3] @ location + transform[:3, 3]).tolist(), "radius": 1.5}
+    for case, cursor in cursors.items():
+        world_cursor = transform[:3, :3] @ cursor + transform[:3, 3]
+        bpy.context.scene.cursor.location = world_cursor
+        bpy.ops.object.mode_set(mode="EDIT")
+        outcome = report["dabbed"][case] = attempt(ops.brush_from_selection, resolution=128, wait=True)
+        (name,) = outcome["new_brushes"]
+        brush = bpy.data.brushes[name]
+        outcome.update(cursor=world_cursor.tolist(), source=brush["vdm_mitsuba_source"],
+                       description=brush.asset_data.description)
+        assets.remove_brush(bpy, brush)
     bpy.ops.object.mode_set(mode="OBJECT")
     bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=2)  # closed: every face selected has no border
     bpy.ops.object.mode_set(mode="EDIT")
     bpy.ops.mesh.select_all(action="SELECT")
     report["bad"]["closed"] = attempt(ops.brush_from_selection, resolution=128, wait=True)
+    return report
+
+
+def brushes_from_details(arrays: dict) -> dict:
+    """7b. Brushes from Details on a Multires sculpt: a grid plane, its Multires subdivided three
+    times, two dabs of step 3's brush at its sculpt level; then a mesh at rest chosen in the panel
+    whose vertices are not the sculpt's, and a flat grid (no detail). The brushes' pixels into
+    ``arrays`` (details_NAME)."""
+    ops = bpy.ops.vdm_mitsuba
+    bpy.ops.object.mode_set(mode="OBJECT")
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=16, y_subdivisions=16, size=4, location=(0, 0, 0))  # not the cursor
+    obj = bpy.context.active_object
+    obj.name = "Knobs"
+    obj.modifiers.new("Multires", "MULTIRES")
+    for _ in range(3):
+        bpy.ops.object.multires_subdivide(modifier="Multires", mode="CATMULL_CLARK")
+    bpy.ops.object.mode_set(mode="SCULPT")
+    activate("sculpt")
+    blender_dab.build_curve_tables(bpy.context.tool_settings.sculpt.brush)
+    window, area, region = blender_dab.viewport()
+    dabs = [((-0.8, 0.4, 0.0), 0.6), ((0.9, -0.6, 0.0), 0.45)]
+    for location, radius in dabs:
+        blender_dab.dab(window, area, region, location, radius, 1.0)
+    multires = obj.modifiers["Multires"]
+    report = {"levels": [multires.levels, multires.sculpt_levels, multires.total_levels], "dabs": dabs}
+    before = set(runs_folder().iterdir())
+    report["multires"] = attempt(ops.brushes_from_details, resolution=128, wait=True)
+    (folder,) = set(runs_folder().iterdir()) - before
+    report["folder"] = str(folder)
+    report["record"] = json.loads((folder / "run.json").read_text())["finish"]
+    report["brushes"] = {}
+    for name in report["multires"]["new_brushes"]:
+        brush = bpy.data.brushes[name]
+        pixels, _ = blender_dab.image_pixels(brush.texture.image)
+        arrays[f"details_{name}"] = pixels
+        report["brushes"][name] = {"source": brush["vdm_mitsuba_source"], "is_asset": brush.asset_data is not None,
+                                   "catalog_id": brush.asset_data.catalog_id if brush.asset_data else None,
+                                   "packed": brush.texture.image.packed_file is not None}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=8, y_subdivisions=8, size=2)
+    bpy.context.active_object.name = "Plain"
+    bpy.context.scene.vdm_mitsuba.details_base = obj  # the multires' base: 289 vertices, not the plain one's 64
+    report["bad"] = {"other vertices": attempt(ops.brushes_from_details, resolution=128, wait=True)}
+    bpy.context.scene.vdm_mitsuba.details_base = None
+    report["bad"]["no detail"] = attempt(ops.brushes_from_details, resolution=128, wait=True)  # flat, estimated
     return report
 
 

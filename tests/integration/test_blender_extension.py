@@ -432,8 +432,8 @@ def test_a_run_stopped_between_its_commands_is_cleared(extension):
     assert between["message"] == "stopped between its commands; Resume runs it again"
     assert again["cleared"]["result"] == ["FINISHED"] and again["cleared"]["gone"]
     # the run folders left: one per brush made (the twice-brushed sculpt's two and the re-import, the
-    # selection's two and the ear included), none for checks, failures or the cleared run
-    assert len(extension["report"]["runs"]) == 13 and len(again["runs"]) == 12
+    # selection's five, the details' one and the ear included), none for checks, failures or the cleared run
+    assert len(extension["report"]["runs"]) == 17 and len(again["runs"]) == 16
 
 
 def test_a_run_its_blender_never_saw_end_is_finished_by_the_next(extension):
@@ -453,11 +453,13 @@ def test_panel_offers_every_way_to_a_brush_and_the_run(extension):
     drawn = extension["report"]["panel_draw"]
     operators = [d[1] for d in drawn if d[0] == "operator"]
     assert operators == ["vdm_mitsuba.brush_from_sculpt", "vdm_mitsuba.brush_from_selection",
-                         "vdm_mitsuba.brush_from_text", "vdm_mitsuba.import_vdm", "vdm_mitsuba.save_library",
+                         "vdm_mitsuba.brushes_from_details", "vdm_mitsuba.brush_from_text", "vdm_mitsuba.import_vdm",
+                         "vdm_mitsuba.save_library",
                          "vdm_mitsuba.resume", "vdm_mitsuba.clear"]
     passed = {d[2] for d in drawn if d[0] == "set" and d[1] == "vdm_mitsuba.brush_from_text"}
     assert {"prompt", "model", "iterations", "resolution", "init_from_sculpt", "mask_group", "mask_ratio"} <= passed
     assert ["prop", "mask_group", "vertex_groups"] in drawn and ["prop", "mask_ratio"] in drawn
+    assert ["prop", "details_base"] in drawn
     assert ["label", extension["report"]["weights"]["good"]] in drawn
     cancelled = extension["report"]["cancelled"]
     assert ["label", f"A dragon scale surface: interrupted: {cancelled['message']}"] in drawn
@@ -504,37 +506,50 @@ def test_brush_from_selection_bad_input_is_one_line_and_leaves_nothing(extension
     assert outcome["new_brushes"] == [] and outcome["new_runs"] == []
 
 
-def selection_centre(vertices, triangles, selected) -> np.ndarray:
-    """The selection's centre on the surface, as docs/blender.md defines it: the area-weighted
-    centroid of the selected triangles moved along their area normal onto the nearest of them
-    (pyvista's ray caster, not the add-on's)."""
-    import pyvista as pv
-
+def border_plane(vertices, triangles, selected) -> tuple:
+    """The selection's border seen along its normal, as docs/blender.md defines them: (the border
+    vertices (B, 2) in the plane through their mean, that plane's (origin, (2, 3) axes, normal))."""
     corners = vertices[triangles[selected]].astype(np.float64)
     areas = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]) / 2
     normal = areas.sum(axis=0) / np.linalg.norm(areas.sum(axis=0))
-    weights = np.linalg.norm(areas, axis=1)
-    centroid = (corners.mean(axis=1) * weights[:, None]).sum(axis=0) / weights.sum()
-    patch = pv.PolyData(vertices.astype(np.float64), np.hstack([np.full((len(selected), 1), 3),
-                                                               triangles[selected]]).astype(np.int64))
-    hits, _ = patch.ray_trace(centroid - 10 * normal, centroid + 10 * normal, first_point=False)
-    return hits[np.argmin(np.linalg.norm(hits - centroid, axis=1))]
-
-
-def border_radius(vertices, triangles, selected, centre) -> float:
-    """The largest distance from ``centre`` to a vertex of an edge that only one selected triangle has."""
     edges = np.sort(np.concatenate([triangles[selected][:, [0, 1]], triangles[selected][:, [1, 2]],
                                     triangles[selected][:, [2, 0]]]), axis=1)
     unique, counts = np.unique(edges, axis=0, return_counts=True)
-    return float(np.linalg.norm(vertices[np.unique(unique[counts == 1])] - centre, axis=1).max())
+    border = vertices[np.unique(unique[counts == 1])].astype(np.float64)
+    origin = border.mean(axis=0)
+    first = np.cross(normal, [1.0, 0.0, 0.0])
+    first /= np.linalg.norm(first)
+    axes = np.stack([first, np.cross(normal, first)])
+    return (border - origin) @ axes.T, (origin, axes, normal)
+
+
+def geometric_circle(points) -> np.ndarray:
+    """The centre of the circle nearest 2D ``points`` in distance (scipy's least squares on
+    |p - c| - r, not the add-on's algebraic fit)."""
+    from scipy.optimize import least_squares
+
+    def residuals(x):
+        return np.linalg.norm(points - x[:2], axis=1) - x[2]
+
+    start = points.mean(axis=0)
+    return least_squares(residuals, [*start, np.linalg.norm(points - start, axis=1).mean()]).x[:2]
+
+
+def picked_at(source: Path) -> tuple:
+    """The centre and radius the run gave pick: its brush TOML's [pick] table."""
+    import tomllib
+
+    table = tomllib.loads(source.with_suffix(".toml").read_text())["pick"]
+    return np.array(table["at"], np.float64), float(table["radius"])
 
 
 @pytest.mark.parametrize("case", ["viewport", "no view"])
 def test_brush_from_selection_is_picks_brush(extension, tmp_path, case):
-    """The operator's brush equals vm.pick's of the same sculpt for the centre, radius and view
-    the docs define, computed here from the selection: the cursor on the selection in the
-    viewport (the screen axes Blender's strokes use), the selection's centre with no 3D view
-    (top)."""
+    """The operator's brush equals vm.pick's of the same sculpt for the centre and radius it gave
+    pick, which are the docs': the centre the cursor seen along the selection's normal when it lies
+    within the border (the viewport case: on the sculpted surface), else the centre of the circle
+    that fits the border (no view, the cursor away); the radius the largest distance from it to
+    the border in that plane; the viewport's screen axes (the ones Blender's strokes use) or top."""
     import vdm_mitsuba as vm
 
     report = extension["report"]["selection"][case]
@@ -545,24 +560,115 @@ def test_brush_from_selection_is_picks_brush(extension, tmp_path, case):
     tmp = extension["tmp"]
     vertices, triangles = np.load(tmp / "selection_vertices.npy"), np.load(tmp / "selection_triangles.npy")
     selected = np.load(tmp / "selection_faces.npy")
-    if case == "viewport":
-        centre, view = np.array(report["cursor"]), (report["right"], report["up"])
-    else:
-        centre, view = selection_centre(vertices, triangles, selected), "top"
-    radius = border_radius(vertices, triangles, selected, centre)
+    border, (origin, axes, normal) = border_plane(vertices, triangles, selected)
     source = Path(report["brush"]["source"])
+    at, radius = picked_at(source)
+    in_plane = (at - origin) @ axes.T
+    if case == "viewport":
+        expected, view, centred = (np.array(report["cursor"]) - origin) @ axes.T, (report["right"], report["up"]), \
+            "the 3D cursor"
+    else:
+        expected, view, centred = geometric_circle(border), "top", "the centre of the selection's border"
+    assert f"centred at {centred}" in report["brush"]["description"], report["brush"]["description"]
+    offset = float(np.linalg.norm(in_plane - expected))
+    ring = float(np.linalg.norm(border - in_plane, axis=1).max())
+    print(f"Brush from Selection ({case}): centre {offset / radius:.1e} radii from the docs' in the border's plane, "
+          f"radius {radius:.4g}")
+    assert offset < (1e-5 if case == "viewport" else 0.01) * radius
+    assert abs(ring - radius) < 1e-5 * radius
     # the sculpt the run exported: the mesh's own vertices and faces, in world coordinates; picked
     # from that file here too, since its float32 positions are Blender's own rounding of the transform
     exported = read_mesh_file(source.with_name("sculpt.ply"))
     np.testing.assert_array_equal(exported.faces, triangles)
     np.testing.assert_allclose(exported.vertices, vertices, rtol=0, atol=1e-5)
-    expected = vm.pick(source.with_name("sculpt.ply"), at=tuple(centre), radius=radius, view=view,
+    expected = vm.pick(source.with_name("sculpt.ply"), at=tuple(at), radius=radius, view=view,
                        faces=tmp / "selection_faces.npy", resolution=128, up_axis="Z")
     difference = float(np.abs(read_exr(source) - expected.vdm).max())
-    print(f"Brush from Selection ({case}) vs vm.pick: max difference {difference:.1e} radii, radius {radius:.4g}")
+    print(f"Brush from Selection ({case}) vs vm.pick: max difference {difference:.1e} radii")
     assert difference <= 1e-5
     export_brush(source, tmp_path / "expected.exr", resolution=128)
     np.testing.assert_array_equal(np.load(tmp / f"selection_{case}_pixels.npy"), read_exr(tmp_path / "expected.exr"))
+
+
+@pytest.mark.parametrize("case", ["at rest", "on top", "away"])
+def test_brush_from_selection_centred_on_what_stays_is_the_dabbed_vdm(extension, case):
+    """The faces within the dab's radius selected, the cap unturned, top view: with the 3D cursor
+    at the dab's centre on the host at rest, on the sculpted surface above it, or away from the
+    selection, the brush, scaled from its radius to the dab's, is the VDM Blender dabbed (the
+    pixels of step 3's brush): the symmetric surface distance in the dab's radii."""
+    from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
+    from vdm_mitsuba.meshes import symmetric_surface_distance
+
+    dabbed = extension["report"]["selection"]["dabbed"]
+    report = dabbed[case]
+    assert report["result"] == ["FINISHED"] and len(report["new_brushes"]) == 1, report
+    centred = "the centre of the selection's border" if case == "away" else "the 3D cursor"
+    assert f"centred at {centred}" in report["description"], report["description"]
+    at, radius = picked_at(Path(report["source"]))
+    truth = extension["arrays"]["sculpt_pixels"]
+    picked = read_exr(report["source"])
+    faces = grid_faces(len(truth))
+    shown = [np.linalg.norm(v, axis=-1).ravel() > 1e-3 for v in (picked, truth)]
+    found = symmetric_surface_distance((vdm_to_vertices(picked) * radius / dabbed["radius"], faces),
+                                       (vdm_to_vertices(truth), faces), *shown)
+    print(f"Brush from Selection, cursor {case}: centre {np.linalg.norm(at - dabbed['centre']) / dabbed['radius']:.4f} "
+          f"radii from the dab's, radius {radius / dabbed['radius']:.4f} of its; from the dabbed VDM "
+          f"{found['mean']:.4f} / {found['max']:.4f} radii (mean / max)")
+    assert found["mean"] < 0.005 and found["max"] < 0.04
+
+
+def test_brushes_from_details_of_a_multires_sculpt_are_harvests(extension, tmp_path):
+    """A grid under a Multires subdivided three times, dabbed twice at its sculpt level, through
+    Brushes from Details: the host at rest it exported is the base subdivided to that level (the
+    sculpt equals it, vertex by vertex, outside the dabs), and the brushes in the open file are
+    those of the CLI's harvest of the same two files (1e-5): its EXRs, the library's images
+    (export's of them), its catalog named after the sculpt, packed assets."""
+    from vdm_mitsuba.assets.library import read_catalogs
+
+    details = extension["report"]["details"]
+    outcome, record, folder = details["multires"], details["record"], Path(details["folder"])
+    assert outcome["result"] == ["FINISHED"], outcome
+    assert details["levels"] == [3, 3, 3]
+    assert record["host"] == "the base of 'Knobs' subdivided to its Multires sculpt level 3"
+    sculpt, rest = read_mesh_file(folder / "knobs.ply"), read_mesh_file(folder / "knobs_rest.ply")
+    assert sculpt.vertices.shape == rest.vertices.shape  # (their quads may split otherwise: pick checks polygons)
+    moved = np.linalg.norm(sculpt.vertices - rest.vertices, axis=1)
+    near = np.zeros(len(moved), bool)
+    for location, radius in details["dabs"]:  # sculpting moves vertices a little past the radius (SPEC section 7)
+        near |= np.linalg.norm(rest.vertices - location, axis=1) < 1.5 * radius
+    print(f"Multires sculpt: {len(moved)} vertices, outside the dabs {moved[~near].max():.1e} units from the host at "
+          f"rest, inside up to {moved[near].max():.3f}")
+    assert len(moved) > 10000 and moved[~near].max() < 1e-5 and moved[near].max() > 0.05
+    assert main(["harvest", str(folder / "knobs.ply"), "--base", str(folder / "knobs_rest.ply"), "--resolution",
+                 "128", "--out", str(tmp_path / "cli")]) == 0
+    names = sorted(path.stem for path in (tmp_path / "cli").glob("*.exr"))
+    assert not list((folder / "brushes").glob("*.png"))  # no VTK in Blender's runs: no previews, no sheet
+    assert names == ["knobs_01", "knobs_02"] == outcome["new_brushes"] == record["brushes"], (names, outcome)
+    catalog = read_catalogs(tmp_path / "cli" / "blender_assets.cats.txt")["knobs"]
+    for name in names:
+        brush = details["brushes"][name]
+        assert brush["is_asset"] and brush["packed"] and brush["catalog_id"] == catalog, brush
+        ours, theirs = read_exr(brush["source"]), read_exr(tmp_path / "cli" / f"{name}.exr")
+        export_brush(tmp_path / "cli" / f"{name}.exr", tmp_path / f"{name}_blender.exr")
+        image = float(np.abs(extension["arrays"][f"details_{name}"] - read_exr(tmp_path / f"{name}_blender.exr")).max())
+        print(f"{name}: the operator's EXR {np.abs(ours - theirs).max():.1e} from the CLI's, its image in the open "
+              f"file {image:.1e} from export's of it")
+        assert np.abs(ours - theirs).max() <= 1e-5 and image <= 1e-5
+
+
+DETAILS_BAD = {
+    "other vertices": r"Error: Brushes from details: the mesh at rest 'Knobs' has \d+ vertices, the sculpt 'Plain' "
+                      r"\d+: choose the mesh the sculpt was made from \(the same vertices\)",
+    "no detail": r"Error: Brushes from Details: plain\.ply: no detail curves more than [\d.e+-]+ / unit \(the host's "
+                 r"scale: --max-radius\) with a height of at least [\d.]+ of its radius; nothing written",
+}
+
+
+@pytest.mark.parametrize("case", DETAILS_BAD)
+def test_brushes_from_details_bad_input_is_one_line_and_leaves_nothing(extension, case):
+    outcome = extension["report"]["details"]["bad"][case]
+    assert re.fullmatch(DETAILS_BAD[case], outcome["error"]), outcome
+    assert outcome["new_brushes"] == [] and outcome["new_runs"] == []
 
 
 @pytest.mark.slow

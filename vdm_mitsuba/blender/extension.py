@@ -50,7 +50,8 @@ WHEELS = ("scipy>=1.15,<1.16", "OpenEXR==3.5.3", "libigl==2.6.3", "pillow>=10,<1
 MAX_BYTES = 150 * 2 ** 20  # a zip per platform stays under this (what extensions.blender.org takes comfortably)
 # The commands the add-on runs in the text guidance's environment (its Preferences), not on the wheels.
 TEXT_COMMANDS = ("generate", "prompt-weights")
-ADDON_COMMANDS = ("fit", "pick", "export", "blender-library", *TEXT_COMMANDS)  # the commands it builds lines of
+# The commands the add-on builds command lines of (built.json carries their flags).
+ADDON_COMMANDS = ("fit", "pick", "harvest", "export", "blender-library", *TEXT_COMMANDS)
 MANIFEST = '''\
 schema_version = "1.0.0"
 id = "{id}"

@@ -12,7 +12,7 @@ from pathlib import Path
 import bpy
 from bpy.props import BoolProperty, CollectionProperty, EnumProperty, StringProperty
 
-from . import scene, selection, settings
+from . import details, scene, selection, settings
 from .folders import labels, new_folder, preferences, runs_folder
 from .naming import brush_name, config_prompt, slug, tool_resolution
 from .runs import BUILT, DONE, INTERRUPTED, RUNNING, NoGuidance, Run, chosen, cli, guidance, known_runs, watch
@@ -120,7 +120,7 @@ class VDM_MITSUBA_OT_brush_from_sculpt(MeshBrushOperator, bpy.types.Operator):
 
 class VDM_MITSUBA_OT_brush_from_selection(MeshBrushOperator, bpy.types.Operator):
     """A VDM brush from the faces selected in Edit Mode, picked off the surface around them
-    (vdm-mitsuba pick): centred at the 3D cursor when it lies on them, seen from this view"""
+    (vdm-mitsuba pick): centred at the 3D cursor when it lies within their border, seen from this view"""
 
     bl_idname = "vdm_mitsuba.brush_from_selection"
     bl_label = "Brush from Selection"
@@ -149,8 +149,37 @@ class VDM_MITSUBA_OT_brush_from_selection(MeshBrushOperator, bpy.types.Operator)
                      faces=folder / "faces.txt", up_axis="Z", resolution=self.resolution, out=exr),
                  export_step(exr, self.resolution)]
         description = (f"VDM brush picked by vdm-mitsuba pick off {len(region.faces)} faces of {obj.name!r}, "
-                       f"radius {region.radius:.4g}, in {folder}.")
+                       f"centred at {region.centred}, radius {region.radius:.4g}, in {folder}.")
+        self.report({"INFO"}, f"{self.bl_label}: centred at {region.centred}")
         return self.brush_run(brush_name(exr, None), folder, steps, exr, description, obj)
+
+
+class VDM_MITSUBA_OT_brushes_from_details(MeshBrushOperator, bpy.types.Operator):
+    """Every detail of the active sculpt as a brush (vdm-mitsuba harvest), in a catalog named after
+    it: the host at rest its Multires base, else the mesh at rest chosen in the panel, else estimated"""
+
+    bl_idname = "vdm_mitsuba.brushes_from_details"
+    bl_label = "Brushes from Details"
+    bl_options = {"REGISTER"}
+
+    def make_run(self, context):
+        what = "Brushes from details"
+        obj = scene.sculpt_object(context, what)
+        stem = slug(obj.name)  # harvest names the brushes and their catalog after the sculpt's file
+        folder = new_folder(f"{obj.name} details")
+        sculpt, rest = folder / f"{stem}.ply", folder / f"{stem}_rest.ply"
+        host = details.export_host(context, obj, sculpt, rest, what)
+        steps = [cli("harvest", sculpt, base=rest if host else None, resolution=self.resolution, out="brushes")]
+        return Run(f"{obj.name} details", folder, steps, self.bl_label, labels(self),
+                   {"kind": "harvest", "out": "brushes", "stem": stem, "host": host or "estimated", "brushes": []})
+
+    def execute(self, context):
+        done = super().execute(context)
+        run = known_runs()[-1] if done == {"FINISHED"} and self.wait else None
+        for name in run.finish["brushes"] if run is not None else ():  # one line per brush
+            self.report({"INFO"}, f"{self.bl_label}: brush {name!r} in catalog {run.finish['stem']!r} (host at rest: "
+                                  f"{run.finish['host']})")
+        return done
 
 
 class VDM_MITSUBA_OT_brush_from_text(RunOperator, bpy.types.Operator):
@@ -325,6 +354,7 @@ class VDM_MITSUBA_OT_clear(OnARun, bpy.types.Operator):
         return {"FINISHED"}
 
 
-CLASSES = (VDM_MITSUBA_OT_brush_from_sculpt, VDM_MITSUBA_OT_brush_from_selection, VDM_MITSUBA_OT_brush_from_text,
+CLASSES = (VDM_MITSUBA_OT_brush_from_sculpt, VDM_MITSUBA_OT_brush_from_selection,
+           VDM_MITSUBA_OT_brushes_from_details, VDM_MITSUBA_OT_brush_from_text,
            VDM_MITSUBA_OT_import_vdm, VDM_MITSUBA_OT_save_library, VDM_MITSUBA_OT_cancel, VDM_MITSUBA_OT_resume,
            VDM_MITSUBA_OT_clear)

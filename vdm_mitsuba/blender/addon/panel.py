@@ -1,4 +1,4 @@
-"""3D View > Sidebar > VDM, in Object, Sculpt and Edit Mode: the five ways to a brush, and the runs."""
+"""3D View > Sidebar > VDM, in Object, Sculpt and Edit Mode: the six ways to a brush, and the runs."""
 import bpy
 
 from . import settings
@@ -35,6 +35,8 @@ class VDM_MITSUBA_PT_panel(bpy.types.Panel):
         box = section(layout, "Brush from Sculpt", "SCULPTMODE_HLT", options, "sculpt_resolution")
         box.operator("vdm_mitsuba.brush_from_sculpt").resolution = options.sculpt_resolution
         box.operator("vdm_mitsuba.brush_from_selection").resolution = options.sculpt_resolution  # in Edit Mode
+        box.prop(options, "details_base")  # without a Multires: the host at rest (none: estimated)
+        box.operator("vdm_mitsuba.brushes_from_details").resolution = options.sculpt_resolution
 
         box = section(layout, "Brush from Text", "FONT_DATA")
         if not preferences().guidance:  # how to get it: the extension does not carry it

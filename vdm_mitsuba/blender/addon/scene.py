@@ -8,6 +8,7 @@ transform (``apply_modifiers``, world coordinates) and writes UVs as ``s t``, Z 
 mode, and a brush asset of the open file is activated with ``brush.asset_activate``.
 """
 import contextlib
+import os
 import shutil
 
 import bpy
@@ -181,4 +182,17 @@ def finish_library(run, made: dict) -> None:
     shutil.rmtree(run.folder, ignore_errors=True)  # its work is in the library
 
 
-FINISHES = {"brush": finish_brush, "import": finish_import, "library": finish_library}
+def finish_harvest(run, made: dict) -> None:
+    """The brushes of harvest's library (RUN/brushes/STEM.blend: one per detail, packed, in the
+    catalog named after the sculpt) appended to the open file; their names into ``made``."""
+    blend = run.folder / made["out"] / f"{made['stem']}.blend"
+    if not blend.is_file():  # no detail found: harvest said the threshold it looked with
+        raise UserError(run.last_line().replace(f"{run.folder}{os.sep}", ""))
+    with bpy.data.libraries.load(str(blend), link=False, assets_only=True) as (found, loaded):
+        loaded.brushes = list(found.brushes)
+    for brush in loaded.brushes:
+        brush[AXES] = "blender"  # its SOURCE is harvest's EXR, as Save to Library reads it
+    made["brushes"] = sorted(brush.name for brush in loaded.brushes)  # harvest numbers them largest first
+
+
+FINISHES = {"brush": finish_brush, "import": finish_import, "library": finish_library, "harvest": finish_harvest}

@@ -3,12 +3,16 @@
 the sculpt is exported to (Blender's PLY exporter, Z up: world coordinates, the object's
 transform applied; scene.export_sculpt).
 
-- Centre: the 3D cursor when it lies on the selection (the line through it along the
-  selection's normal meets a selected face within 1 % of the selection's size), else the
-  selection's centre on the surface: the area-weighted centroid of its faces moved along that
-  normal onto the nearest selected face.
-- Radius: the largest distance from the centre to a vertex of the selection's border (the edges
-  of a selected face that no other selected face shares).
+What stays at rest is the selection's border (the edges of a selected face that no other
+selected face shares), not the sculpted surface inside it, so both are taken from the border,
+seen along the selection's normal (its area-weighted face normal), in the border's plane (through
+the border vertices' mean):
+
+- Centre: the 3D cursor wherever it lies within the border seen so (on the sculpted surface,
+  under it or above it), else the centre of the circle that best fits the border (Kasa's
+  algebraic fit); then projected along the normal onto the host at rest, a quadric height over
+  that plane fitted to the border and the unselected surface within 1.5 radii.
+- Radius: the largest distance in that plane from the centre to a border vertex.
 - View: the 3D view's screen right and up (its view matrix's first two rows), or Blender's top
   view where there is no 3D view.
 """
@@ -18,15 +22,17 @@ import numpy as np
 
 from .scene import UserError
 
-ON_SELECTION = 0.01  # how near the cursor must be to the selection, in units of its size
 TOP_VIEW = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+BAND = 1.5  # radii: the surface at rest the host is fitted to (its quartic term is small within it)
+AT_CURSOR = "the 3D cursor, projected onto the host at rest"
+AT_BORDER = "the centre of the selection's border (the 3D cursor lies outside it), on the host at rest"
 
 
 class Region(NamedTuple):
     faces: np.ndarray  # (S,) int64 the selected polygons, Blender's indices
-    centre: np.ndarray  # (3,) world coordinates, on the selection
+    centre: np.ndarray  # (3,) world coordinates, on the host at rest
     radius: float  # world units
-    at_cursor: bool  # whether the centre is the 3D cursor
+    centred: str  # AT_CURSOR or AT_BORDER: what the centre is
 
 
 def selected_region(obj, cursor, what: str) -> Region:
@@ -48,26 +54,68 @@ def selected_region(obj, cursor, what: str) -> Region:
     if not border_edges.any():
         raise UserError(f"{what}: the selected faces of {obj.name!r} have no border (a closed surface): "
                         "select a patch of the surface around the detail")
-    border = np.unique(read(mesh.edges, "vertices", np.int64, 2)[border_edges])
+    edges = read(mesh.edges, "vertices", np.int64, 2)[border_edges]
+    border = np.unique(edges)
 
     areas = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]) / 2  # (T, 3)
     normal = areas.sum(axis=0)
     normal /= max(np.linalg.norm(normal), 1e-30)
-    size = np.linalg.norm(np.ptp(triangles.reshape(-1, 3), axis=0))
-    cursor = np.asarray(cursor, np.float64)
-    near = line_hit(cursor, normal, triangles)
-    if near is not None and abs(near) <= ON_SELECTION * size:
-        centre, at_cursor = cursor, True
+    origin, axes = vertices[border].mean(axis=0), plane_axes(normal)
+    plane = (vertices - origin) @ axes.T  # (V, 2) every vertex seen along the normal, in the border's plane
+    cursor2d = (np.asarray(cursor, np.float64) - origin) @ axes.T
+    if within(cursor2d, plane[edges]):
+        centre2d, centred = cursor2d, AT_CURSOR
     else:
-        weights = np.linalg.norm(areas, axis=1)
-        centroid = (triangles.mean(axis=1) * weights[:, None]).sum(axis=0) / weights.sum()
-        along = line_hit(centroid, normal, triangles)
-        if along is None:
-            raise UserError(f"{what}: the centre of the selected faces of {obj.name!r} does not lie over them: "
-                            "place the 3D cursor on the detail (Shift + right click)")
-        centre, at_cursor = centroid + along * normal, False
-    radius = float(np.linalg.norm(vertices[border] - centre, axis=1).max())
-    return Region(faces, centre, radius, at_cursor)
+        centre2d, centred = fitted_circle(plane[border]), AT_BORDER
+    radius = float(np.linalg.norm(plane[border] - centre2d, axis=1).max())
+    # the host at rest: the border and the unselected surface near it, not what the selection holds
+    inside = np.zeros(len(vertices), bool)
+    inside[corners[np.repeat(selected, count)]] = True
+    inside[border] = False
+    rest = ~inside & (np.linalg.norm(vertices - (origin + centre2d @ axes), axis=1) <= BAND * radius)
+    heights = (vertices[rest] - origin) @ normal
+    height = rest_height(plane[rest] - centre2d, heights, radius)
+    return Region(faces, origin + centre2d @ axes + height * normal, radius, centred)
+
+
+def plane_axes(normal: np.ndarray) -> np.ndarray:
+    """(2, 3) two unit vectors perpendicular to ``normal`` and to each other."""
+    helper = np.eye(3)[np.argmin(np.abs(normal))]
+    first = np.cross(normal, helper)
+    first /= np.linalg.norm(first)
+    return np.stack([first, np.cross(normal, first)])
+
+
+def within(point: np.ndarray, segments: np.ndarray) -> bool:
+    """Whether 2D ``point`` lies within the closed loops of ``segments`` ((E, 2, 2), in any order
+    and direction): the even-odd rule, a ray towards +x crossing them."""
+    a, b = segments[:, 0], segments[:, 1]
+    straddles = (a[:, 1] > point[1]) != (b[:, 1] > point[1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = a[:, 0] + (point[1] - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    return bool(np.count_nonzero(straddles & (x > point[0])) % 2)
+
+
+def fitted_circle(points: np.ndarray) -> np.ndarray:
+    """The centre of the circle that best fits 2D ``points`` (N, 2): Kasa's fit, x^2 + y^2 =
+    2 a x + 2 b y + c in the least squares."""
+    mean = points.mean(axis=0)
+    local = points - mean  # about the mean: well conditioned
+    system = np.column_stack([2 * local, np.ones(len(local))])
+    (a, b, _), *_ = np.linalg.lstsq(system, (local ** 2).sum(axis=1), rcond=None)
+    return mean + (a, b)
+
+
+def rest_height(plane: np.ndarray, heights: np.ndarray, radius: float) -> float:
+    """The height at the centre of the host at rest: the quadric in (x, y) (about the centre, in
+    units of ``radius``) fitted to the ``heights`` of the surface at rest at ``plane`` (N, 2);
+    the border's plane (0) where there are too few points to fit one."""
+    if len(plane) < 12:
+        return 0.0
+    x, y = (plane / radius).T
+    terms = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
+    coefficients, *_ = np.linalg.lstsq(terms, heights, rcond=None)
+    return float(coefficients[0])
 
 
 def read(collection, key: str, dtype, width: int = 1) -> np.ndarray:
@@ -83,24 +131,6 @@ def fan(corners: np.ndarray, first: np.ndarray, count: np.ndarray) -> np.ndarray
     k = np.arange(len(polygon)) - np.repeat(np.cumsum(count - 2) - (count - 2), count - 2) + 1  # 1 .. count - 2
     start = first[polygon]
     return np.stack([corners[start], corners[start + k], corners[start + k + 1]], axis=1)
-
-
-def line_hit(origin: np.ndarray, direction: np.ndarray, triangles: np.ndarray) -> float | None:
-    """The signed distance t nearest 0 at which origin + t direction meets one of ``triangles``
-    ((T, 3, 3); Moller-Trumbore), or None when the line misses them all."""
-    a, b, c = triangles[:, 0], triangles[:, 1], triangles[:, 2]
-    ab, ac = b - a, c - a
-    p = np.cross(direction, ac)
-    det = np.einsum("ij,ij->i", ab, p)
-    ok = np.abs(det) > 1e-30
-    inverse = np.where(ok, 1 / np.where(ok, det, 1), 0)
-    s = origin - a
-    u = np.einsum("ij,ij->i", s, p) * inverse
-    q = np.cross(s, ab)
-    v = q @ direction * inverse
-    t = np.einsum("ij,ij->i", ac, q) * inverse
-    inside = ok & (u >= 0) & (v >= 0) & (u + v <= 1)
-    return float(t[inside][np.argmin(np.abs(t[inside]))]) if inside.any() else None
 
 
 def view_axes(context) -> tuple:

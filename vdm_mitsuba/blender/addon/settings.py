@@ -5,7 +5,7 @@ interval), fit's resolution (Brush from Sculpt's), and the flags they become on 
 import sys
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 from .runs import BUILT, BUILT_JSON
 from .weights import check_prompt
@@ -102,6 +102,10 @@ class VDM_MITSUBA_PG_settings(bpy.types.PropertyGroup):
     __annotations__ = dict(text_options(_prompt_changed),
                            weights=StringProperty(name="Weights", default=""),
                            sculpt_resolution=sculpt_resolution(),
+                           details_base=PointerProperty(type=bpy.types.Object, name="Mesh at Rest",
+                                                        description="Brushes from Details: the sculpt before its "
+                                                        "details (same vertices), when it has no Multires; none: "
+                                                        "estimated", poll=lambda _, obj: obj.type == "MESH"),
                            in_axes=EnumProperty(name="Channels", items=AXES, default="blender"),
                            library_file=StringProperty(name="File", default="vdm-mitsuba.blend"),
                            catalog=StringProperty(name="Catalog", default=""))
