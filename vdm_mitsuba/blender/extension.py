@@ -28,7 +28,7 @@ from .. import __version__, axes, naming, wording
 from ..assets import in_blender as assets
 from ..config import FOLDER_OPTIONS, MASK_RATIOS, SNAPSHOT_EVERY, run_options
 from ..errors import InputError
-from ..exchange.atomic import atomic_path, check_output_path
+from ..exchange.atomic import atomic_path, check_output_folder
 from ..runs.folder import STATUS_SUFFIX, STOP_SUFFIX
 from ..wording import Words, named
 
@@ -204,7 +204,7 @@ def build_extension(out, flags: dict, platforms=None, cache=None) -> list[Path]:
     PLATFORMS) into folder ``out``, each atomically; ``flags``: those of the commands the add-on
     runs, by keyword (the CLI's: vdm_mitsuba.cli.extension.command_flags); ``cache``: where the
     fetched wheels are kept (default ``default_cache()``). The zips' paths."""
-    out = check_output_path(out)
+    out = check_output_folder(out)
     if out.suffix.lower() == ".zip":
         raise InputError(Words(named("out", out), ": expected a folder (one zip per platform goes into it)"))
     if out.is_file():

@@ -17,6 +17,18 @@ def check_output_path(path) -> Path:
     if path.is_dir():
         raise InputError(f"{path}: expected a file to write, found a folder ({os.strerror(errno.EISDIR)})",
                          value=str(path))
+    return _check_parents(path)
+
+
+def check_output_folder(path) -> Path:
+    """``path`` as a Path of an output folder (a batch's, the extension's zips'): one that exists, or
+    one that can be made; InputError as ``check_output_path``'s for its parents. A file at ``path``
+    is for the caller to word."""
+    path = Path(path)
+    return path if path.is_dir() else _check_parents(path)
+
+
+def _check_parents(path: Path) -> Path:
     existing = next(p for p in path.parents if p.exists())
     if not existing.is_dir():
         raise InputError(f"{path}: {existing} is a file, not a folder")

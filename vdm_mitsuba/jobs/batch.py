@@ -33,7 +33,7 @@ from typing import Callable
 
 from ..config import SNAPSHOT_EVERY, RunConfig, resolve_config
 from ..errors import InputError
-from ..exchange.atomic import check_output_path
+from ..exchange.atomic import check_output_folder, check_output_path
 from ..naming import config_path
 from ..runs.folder import RunFolder
 from ..wording import Words, bare, setting
@@ -270,7 +270,7 @@ def run_batch(entries: list[Entry], out, *, ray: str | None = None, library=None
 def check_outputs(entries: list[Entry], out, library) -> tuple[Path, Path | None]:
     """The batch's folder (absolute) and library path, checked: a folder or nothing at ``out``,
     at least one entry, no two brushes of one name, a writable NAME.blend."""
-    folder = check_output_path(Path(out)).resolve()
+    folder = check_output_folder(Path(out)).resolve()
     if folder.exists() and not folder.is_dir():
         raise InputError.bad_value("out", str(out), "a folder, found a file")
     if not entries:
