@@ -154,3 +154,32 @@ def test_initial_vdm_from_exr_is_resampled(tmp_path):
     write_exr(tmp_path / "init.exr", spike_vdm(64))
     vdm = initial_vdm(str(tmp_path / "init.exr"), 32)
     assert vdm.shape == (32, 32, 3) and vdm[..., 2].max() > 0.5
+
+
+def test_a_replace_windows_refuses_is_tried_again_there_and_nowhere_else(tmp_path, monkeypatch):
+    """Windows refuses to replace a file another process has open (PermissionError) until it lets go."""
+    import os
+    import sys
+
+    from vdm_mitsuba.exchange import retry
+
+    source, target = tmp_path / "new", tmp_path / "old"
+    source.write_text("new")
+    target.write_text("old")
+    refusals = []
+    real = os.replace
+
+    def busy(a, b):  # the reader holds the file for the first two tries
+        if len(refusals) < 2:
+            refusals.append(b)
+            raise PermissionError(13, "Access is denied", str(b))
+        real(a, b)
+
+    monkeypatch.setattr(retry.os, "replace", busy)
+    monkeypatch.setattr(sys, "platform", "linux")
+    with pytest.raises(PermissionError):
+        retry.replace(source, target, wait=0)
+    assert len(refusals) == 1 and target.read_text() == "old"
+    monkeypatch.setattr(sys, "platform", "win32")
+    retry.replace(source, target, wait=0)
+    assert len(refusals) == 2 and target.read_text() == "new" and not source.exists()

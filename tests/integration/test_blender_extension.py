@@ -149,7 +149,7 @@ def test_zip_holds_the_add_on_and_what_it_shares_with_the_package(linux_zip):
         manifest = archive.read("blender_manifest.toml").decode()
         for module, name in SHARED.items():
             assert archive.read(name) == Path(module.__file__).read_bytes(), name
-        assert set(SHARED.values()) == {"blender_assets.py", "naming.py", "wording.py"}
+        assert set(SHARED.values()) == {"blender_assets.py", "naming.py", "wording.py", "retry.py"}
         described = json.loads(archive.read("built.json"))
         assert described == built(command_flags()) and described["options"] == panel_options()
         assert described["flags"]["pick"]["up_axis"] == "--up-axis" and described["flags"][""]["error_json"]

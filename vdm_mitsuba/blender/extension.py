@@ -28,6 +28,7 @@ from .. import __version__, axes, naming, wording
 from ..assets import in_blender as assets
 from ..config import FOLDER_OPTIONS, MASK_RATIOS, SNAPSHOT_EVERY, run_options
 from ..errors import InputError
+from ..exchange import retry
 from ..exchange.atomic import atomic_path, check_output_folder
 from ..runs.folder import STATUS_SUFFIX, STOP_SUFFIX
 from ..wording import Words, named
@@ -76,7 +77,7 @@ files = "Export sculpts, read and write brush files and run folders"
 PANEL_OPTIONS = ("model", "iterations", "resolution", "render_res", "views", "guidance", "cfg_scale", "seed", "device",
                  "negative_prompt")
 # The package's modules the add-on imports, and their names in the zip.
-SHARED = {assets: "blender_assets.py", naming: "naming.py", wording: "wording.py"}
+SHARED = {assets: "blender_assets.py", naming: "naming.py", wording: "wording.py", retry: "retry.py"}
 
 
 def option_fields(option) -> dict:

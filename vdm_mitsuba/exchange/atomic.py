@@ -7,6 +7,7 @@ import tempfile
 from pathlib import Path
 
 from ..errors import InputError, WriteFailed
+from .retry import replace
 
 
 def check_output_path(path) -> Path:
@@ -61,7 +62,7 @@ def atomic_path(path):
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would hide the result from other users
         yield Path(tmp)
-        os.replace(tmp, path)
+        replace(tmp, path)  # retried while Windows refuses: another process has the file open
     except OSError as err:
         raise WriteFailed.of(path, err.strerror or str(err)) from None
     finally:

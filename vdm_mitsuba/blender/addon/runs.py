@@ -37,6 +37,7 @@ from pathlib import Path
 import bpy
 
 from .folders import preferences, runs_folder
+from .retry import replace
 from .scene import finish
 from .wording import Words, by_label
 
@@ -117,18 +118,6 @@ def alive(pid: int) -> bool:
     except PermissionError:  # another user's: it runs
         pass
     return True
-
-
-def replace(source: Path, target: Path, tries: int = 20) -> None:
-    """os.replace, tried again for a second where Windows refuses to replace a file another process
-    has open (a reader of the run's record: PermissionError); elsewhere it succeeds at once."""
-    for attempt in range(tries):
-        try:
-            return os.replace(source, target)
-        except PermissionError:
-            if sys.platform != "win32" or attempt == tries - 1:
-                raise
-            time.sleep(0.05)
 
 
 def clock(seconds: float) -> str:
