@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from ..errors import InputError, say
+from ..exchange.atomic import new_folder
 from ..wording import Words, bare
 
 HOLD_SUFFIX = ".hold"
@@ -72,6 +73,7 @@ def hold(out):
             with _HELD_LOCK:
                 mine[1] -= 1
         return
+    made = new_folder(path)  # the hold makes the folders it lies in; a run that wrote nothing leaves none
     fd = _take(path, Path(out))
     with _HELD_LOCK:
         _HELD[key] = [threading.get_ident(), 1]
@@ -81,6 +83,8 @@ def hold(out):
         with _HELD_LOCK:
             del _HELD[key]
         _release(path, fd)
+        if made is not None:
+            _remove_empty(path.parent, made)
 
 
 def _take(path: Path, out: Path) -> int:
@@ -125,6 +129,18 @@ def _release(path: Path, fd: int) -> None:
     with contextlib.suppress(OSError):
         path.unlink()  # still locked: a run that opened it meanwhile sees it gone (_same_file) and opens anew
     os.close(fd)
+
+
+def _remove_empty(folder: Path, outermost: Path) -> None:
+    """Removes ``folder`` and its parents up to ``outermost`` while they are empty."""
+    while True:
+        try:
+            folder.rmdir()
+        except OSError:  # not empty: the run wrote into it, or another run holds something there
+            return
+        if folder == outermost:
+            return
+        folder = folder.parent
 
 
 def _read_holder(fd: int, wait: float = 0.0) -> Holder | None:
