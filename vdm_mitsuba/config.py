@@ -276,6 +276,11 @@ def _view(text) -> bool:
         return False
 
 
+# pick's and harvest's --up-axis: a sculpt's file kind gives it (axes.FILE_UP)
+VIEW_UP_HELP = (f"the file's up axis, so that the views mean what they mean in Blender (auto: {FILE_UP['.obj']} "
+                f"for OBJ, {FILE_UP['.ply']} for PLY)")
+
+
 @dataclass(frozen=True)
 class PickConfig:
     """``pick``: the brush that, stamped with the same centre, radius, view and angle on the host
@@ -306,8 +311,7 @@ class PickConfig:
                         "without it, the piece of surface the radius bounds")
     resolution: int = option(512, "--resolution", "Brush size (px)", "VDM pixels per side",
                              limits=(MIN_RESOLUTION, None))
-    up_axis: str = option("auto", "--up-axis", "Up axis", "the file's up axis, so that the views mean what they mean "
-                          f"in Blender (auto: {FILE_UP['.obj']} for OBJ, {FILE_UP['.ply']} for PLY)", UP_AXES)
+    up_axis: str = option("auto", "--up-axis", "Up axis", VIEW_UP_HELP, UP_AXES)
 
     def __post_init__(self):
         _require(isinstance(self.mesh, str), "pick", "mesh", self.mesh, "a file path")
@@ -345,8 +349,7 @@ class HarvestConfig:
                                "of the mesh's bounding diagonal)", limits=(0, None))
     resolution: int = option(512, "--resolution", "Brush size (px)", "VDM pixels per side of each brush",
                              limits=(MIN_RESOLUTION, None))
-    up_axis: str = option("auto", "--up-axis", "Up axis", "the file's up axis, so that the views mean what they mean "
-                          f"in Blender (auto: {FILE_UP['.obj']} for OBJ, {FILE_UP['.ply']} for PLY)", UP_AXES)
+    up_axis: str = option("auto", "--up-axis", "Up axis", VIEW_UP_HELP, UP_AXES)
 
     def __post_init__(self):
         _require(isinstance(self.mesh, str), "harvest", "mesh", self.mesh, "a file path")
