@@ -40,7 +40,7 @@ import vdm_mitsuba as vm
 from vdm_mitsuba.exchange.meshes import write_ply
 
 # The sculpt needs Blender's dab; the round trip is harvest's own measure (its index's).
-from vdm_mitsuba.fitting.harvest import round_trip
+from vdm_mitsuba.fitting.harvest import stamped_back
 from vdm_mitsuba.stamp import Dab, stamp
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -93,7 +93,7 @@ def main() -> int:
                 nearest = min(details, key=lambda d: np.linalg.norm(np.subtract(h.detail.at, d[2])))
                 rows.append({"name": h.detail.name, "dab": nearest[0], "radius": h.detail.radius,
                              "off": float(np.linalg.norm(np.subtract(h.detail.at, nearest[2]))) / nearest[3],
-                             "round_trip": round_trip(rest, faces, sculpt, h)})  # the round trip harvest's index has
+                             "round_trip": stamped_back(rest, faces, sculpt, h)})  # on the true host, estimated or not
             run = {"seconds": seconds, "brushes": rows}
             if not args.skip_command:
                 run["command"] = command_seconds(folder / "cap.ply", base, args.resolution, folder / how.split()[0])

@@ -112,3 +112,44 @@ def test_a_closed_mesh_whose_detail_leaves_no_band_is_refused_without_the_base(t
     # pick's own line inside: the ring on the detail, grown to the radius at rest, takes in the whole ball
     assert line.endswith("is closed (no boundary loop); expected a disk of surface (one piece, no hole, no "
                          "handle))"), line
+
+
+def test_arrays_are_written_beside_the_brushes_and_every_brush_has_its_round_trip(tmp_path):
+    """vm.harvest of a (vertices, faces) pair writes the sculpt into the folder, so that each TOML
+    repeats its pick; the index gives every brush's round trip, on the host its pick estimated."""
+    import json
+    import tomllib
+
+    from vdm_mitsuba.exchange.images import read_exr
+
+    rest, sculpted, faces = sculpt()
+    harvested = vm.harvest((sculpted, faces), resolution=RESOLUTION, out=tmp_path / "brushes")
+    assert (tmp_path / "brushes" / "sculpt.ply").is_file() and len(harvested) == 2
+    index = json.loads((tmp_path / "brushes" / "index.json").read_text())
+    assert index["sculpt"] == str((tmp_path / "brushes" / "sculpt.ply").resolve())
+    for h, row in zip(harvested, index["brushes"], strict=True):
+        toml = tmp_path / "brushes" / f"{h.detail.name}.toml"
+        assert tomllib.loads(toml.read_text())["pick"]["mesh"] == index["sculpt"]
+        assert main(["pick", "--config", str(toml), "--out", str(tmp_path / "again.exr")]) == 0
+        np.testing.assert_array_equal(read_exr(tmp_path / "again.exr"), read_exr(toml.with_suffix(".exr")))
+        (tmp_path / "again.exr").unlink()
+        # at 32 px a pixel is 0.06 radii: the max is the brush's own sampling (its pick distance says as much)
+        assert row["round_trip"]["mean"] < 0.003 and row["round_trip"]["max"] < 1.5 * row["distance"]["max"], row
+
+
+def test_inside_the_blender_application_the_folder_is_checked_against_it(tmp_path, monkeypatch):
+    """The extension's runs are Blender's own Python, which has no bpy: the library is written by the
+    application the add-on names in VDM_BLENDER, so harvest's folder check takes that."""
+    from vdm_mitsuba.assets import library
+    from vdm_mitsuba.errors import InputError
+    from vdm_mitsuba.fitting.harvest import check_folder
+
+    def no_bpy():
+        raise InputError("no Python with Blender's bpy module")
+
+    monkeypatch.setattr(library, "find_blender_python", no_bpy)
+    monkeypatch.delenv("VDM_BLENDER", raising=False)
+    with pytest.raises(InputError, match="bpy"):
+        check_folder(tmp_path / "brushes")
+    monkeypatch.setenv("VDM_BLENDER", str(tmp_path / "blender"))
+    assert check_folder(tmp_path / "brushes") == tmp_path / "brushes"

@@ -144,6 +144,11 @@ def find_blender_python() -> str:
                      "(it makes .venv-blender) or set VDM_BLENDER_PYTHON")
 
 
+def library_blender() -> str:
+    """What writes a library: the Blender application BLENDER_APP names, else ``find_blender_python``'s."""
+    return os.environ.get(BLENDER_APP) or find_blender_python()
+
+
 def default_catalog(vdm: np.ndarray) -> str:
     """'geometric structures' when the (R, R, 3) brush displaces anything by STRUCTURE_HEIGHT brush
     radii or more (horns, ears: the paper starts these from a raised shape), else 'surface details'
@@ -218,7 +223,7 @@ def write_library(brushes: list, out, catalog: str | None = None, resolution: in
         work = Path(work)
         exported = [export_brush(exr, work / f"{k}.exr", resolution, source=in_axes)["vdm"]
                     for k, exr in enumerate(brushes)]
-        python = os.environ.get(BLENDER_APP) or find_blender_python()
+        python = library_blender()
         entries = []
         for k, (exr, prompt, name) in enumerate(zip(brushes, prompts, names, strict=True)):
             vdm = read_exr(exported[k])

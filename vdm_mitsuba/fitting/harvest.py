@@ -22,6 +22,7 @@ the brush's TOML, so that ``pick --config NAME.toml`` remakes it byte for byte. 
    largest first), and for the folder the library (STEM.blend, catalog STEM), a contact sheet and
    an index (index.json, index.md).
 """
+from dataclasses import replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -306,7 +307,21 @@ def threshold_words(config: HarvestConfig, threshold: float):
     return f"{config.mesh or 'the sculpt'}: no detail {how} with a height of at least {DETAIL:g} of its radius; " \
            "nothing written"
 
-def round_trip(rest: np.ndarray, faces: np.ndarray, sculpt: np.ndarray, harvested: Harvested) -> dict:
+def round_trip(inputs: PickInputs, harvested: Harvested) -> dict:
+    """``stamped_back`` on the host at rest: the base's, else the one the brush's pick estimated under
+    its region (the sculpt elsewhere)."""
+    welded = inputs.welded if inputs.welded is not None else weld_sculpt(inputs.mesh, inputs.base)
+    sculpt = np.asarray(inputs.mesh.vertices, np.float64)[welded.first]
+    if inputs.base is None:
+        rest = sculpt.copy()
+        region, on_host = harvested.brush.info["rest"]
+        rest[region] = on_host
+    else:
+        rest = np.asarray(inputs.base.vertices, np.float64)[welded.first]
+    return stamped_back(rest, welded.faces, sculpt, harvested)
+
+
+def stamped_back(rest: np.ndarray, faces: np.ndarray, sculpt: np.ndarray, harvested: Harvested) -> dict:
     """The brush stamped where it was found (centre, radius, view) on the host at ``rest`` (V, 3),
     against the ``sculpt`` (V, 3) (``faces`` (F, 3) over both): the symmetric surface distance
     (mean, max; radii of the brush) over the vertices within its radius that either moves (another
@@ -326,13 +341,14 @@ def round_trip(rest: np.ndarray, faces: np.ndarray, sculpt: np.ndarray, harveste
 
 def check_folder(out) -> Path:
     """``out`` as a Path when it is a new or empty folder and real Blender is here to write the library
-    (vdm_mitsuba.assets.library); else InputError, before any work."""
-    from ..assets.library import find_blender_python
+    (vdm_mitsuba.assets.library: the application the extension runs in, or a Python with bpy); else
+    InputError, before any work."""
+    from ..assets.library import library_blender
 
     out = Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise InputError(Words(named("out", str(out)), ": expected a new or empty folder for the brushes"))
-    find_blender_python()
+    library_blender()
     return out
 
 
@@ -349,6 +365,7 @@ def write_folder(harvested: list, inputs: PickInputs, config: HarvestConfig, out
     from ..assets.library import write_library
     from ..brush import Brush
     from ..exchange.images import write_png
+    from ..exchange.meshes import write_ply
     from ..preview import can_render, contact_sheet
     from ..runs.folder import RunFolder
     from ..vdm import resample
@@ -359,20 +376,26 @@ def write_folder(harvested: list, inputs: PickInputs, config: HarvestConfig, out
     shutil.rmtree(partial, ignore_errors=True)
     partial.mkdir(parents=True)
     try:
+        # meshes given as arrays are written into the folder, so that each TOML repeats its pick
+        given = (("mesh", "sculpt.ply", inputs.mesh), ("base", "sculpt.base.ply", inputs.base))
+        arrays = {keyword: str(write_ply(partial / name, mesh.vertices, mesh.faces) and out.resolve() / name)
+                  for keyword, name, mesh in given if mesh is not None and not getattr(config, keyword)}
+        config = replace(config, **arrays)
         rows, sheets, renders = [], [], can_render()
         for item in harvested:
             detail, brush = item
+            brush.config = replace(brush.config, pick=replace(brush.config.pick, **arrays))
             save_pick(brush, RunFolder(partial / f"{detail.name}.exr"))
-            trip = None if inputs.base is None else round_trip(inputs.base.vertices, inputs.base.faces,
-                                                               inputs.mesh.vertices, item)
+            trip = round_trip(inputs, item)
             rows.append({"name": detail.name, "at": list(detail.at), "radius": detail.radius,
                          "height": detail.height, "view": brush.config.pick.view,
                          "distance": brush.info["distance"], "round_trip": trip})
             if renders:
                 small = Brush(resample(brush.vdm, min(brush.resolution, PICK_PREVIEW)))
                 sheets.append(small.preview(views=1, columns=1)[None])
-            trip_words = "" if trip is None else (f"; stamped back where found, {trip['mean']:.4f} / "
-                                                  f"{trip['max']:.4f} radii from the sculpt")
+            host = "" if inputs.base is not None else " on the host estimated"
+            trip_words = (f"; stamped back where found{host}, {trip['mean']:.4f} / {trip['max']:.4f} radii "
+                          "from the sculpt")
             written = ".toml and .png" if renders else ".toml"
             say(f"wrote {out / detail.name}.exr, {written}: at ({', '.join(f'{c:.4g}' for c in detail.at)}), "
                 f"radius {detail.radius:.4g}, {detail.height:.3g} radii high, view {brush.config.pick.view}"
@@ -412,5 +435,5 @@ def index_table(rows: list) -> str:
         trip = row["round_trip"]
         lines.append(f"| {row['name']} | ({', '.join(f'{c:.4g}' for c in row['at'])}) | {row['radius']:.4g} | "
                      f"{row['height']:.3g} | {row['distance']['mean']:.4f} / {row['distance']['max']:.4f} | "
-                     + ("-" if trip is None else f"{trip['mean']:.4f} / {trip['max']:.4f}") + " |")
+                     f"{trip['mean']:.4f} / {trip['max']:.4f} |")
     return "\n".join(lines) + "\n"

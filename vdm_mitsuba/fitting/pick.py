@@ -94,7 +94,9 @@ class Picked(NamedTuple):
     line: the frame in one line.  host: 'base' or 'estimated'.  sag: the host's largest
     distance from the brush plane over the region (radii).  stretch: the map's worst stretch
     (vdm_mitsuba.fitting.mapping.worst_stretch).  distance: the baked brush's symmetric surface
-    distance to the region, flattened by the host (mean, max; radii).
+    distance to the region, flattened by the host (mean, max; radii).  rest: (welded vertex indices
+    (N,), their places on the host at rest (N, 3) in the file's units): the region as the base gives
+    it or as it was estimated, where a round trip stamps the brush back.
     """
 
     vdm: np.ndarray
@@ -106,6 +108,7 @@ class Picked(NamedTuple):
     sag: float
     stretch: float
     distance: dict
+    rest: tuple
 
 
 class Region(NamedTuple):
@@ -424,9 +427,10 @@ def pick_brush(inputs: PickInputs, config: PickConfig) -> Picked:
     distance = symmetric_surface_distance((vdm_to_vertices(vdm), grid_faces(config.resolution)),
                                           (flattened, sub_faces), covered, ~region.ring, REPORT_SAMPLES)
     line = frame_line(centre, radius, host.frame, view, up_axis)
+    on_host = np.concatenate([host.plane, host.height[:, None]], 1) @ host.frame
     return Picked(vdm, host.frame, view, up_axis, line, "estimated" if rest is None else "base",
                   float(np.abs(host.height).max()), worst_stretch(flattened, sub_faces, uvs),
-                  {"mean": distance["mean"], "max": distance["max"]})
+                  {"mean": distance["mean"], "max": distance["max"]}, (region.vertices, centre + radius * on_host))
 
 
 def frame_line(centre: np.ndarray, radius: float, frame: np.ndarray, view: str, up_axis: str) -> str:

@@ -68,7 +68,8 @@ def pick_from_config(config: RunConfig, outputs: RunFolder, inputs=None) -> Brus
     config = replace(config, pick=replace(config.pick, view=picked.view, up_axis=picked.up_axis))
     brush = Brush(picked.vdm, config, info={"iteration": 0, "frame": picked.line, "axes": picked.frame,
                                             "view": picked.view, "host": picked.host, "sag": picked.sag,
-                                            "stretch": picked.stretch, "distance": picked.distance})
+                                            "stretch": picked.stretch, "distance": picked.distance,
+                                            "rest": picked.rest})
     if outputs.vdm is not None:
         save_pick(brush, outputs)
     return brush
