@@ -9,7 +9,8 @@ vertices, Blender's has 126,476). On it the ear of scenes/ear.ply (scripts/make_
 this machine) is dabbed with ``stamp`` (Blender's dab, SPEC section 7) at radius 1, top view: at
 the pole, 20 degrees down the sphere, and at the pole re-tessellated, as artists leave a sculpt:
 decimated (VTK's quadric decimation to half the triangles, as Blender's Decimate collapses them)
-and remeshed (PyMeshLab's isotropic remeshing, edges 0.4 % of the cap's diagonal). Each is picked back with the
+and remeshed (PyMeshLab's isotropic remeshing, edges 0.4 % of the cap's diagonal; picked at 1.05 radii, where
+its ring is at rest, and compared at the dab's scale). Each is picked back with the
 host estimated and, where the vertices are the rest's, with it known (--base). Rows:
 
 - the symmetric surface distance (mean, max; brush radii) between the picked brush's displaced
@@ -50,6 +51,7 @@ from vdm_mitsuba.stamp import Dab, stamp
 ROOT = Path(__file__).resolve().parent.parent
 SPHERE, CAP = 3.0, 1.2  # brush radii: the sphere's radius, and how far down from its top the cap reaches
 DOWN = np.radians(20.0)
+REMESHED = 1.05  # brush radii: the remeshed sculpt is picked at this radius
 
 
 def cap() -> tuple[np.ndarray, np.ndarray]:
@@ -85,9 +87,10 @@ def remeshed(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.nd
     return mesh.vertex_matrix().astype(np.float32), mesh.face_matrix()
 
 
-def brush_distance(a: np.ndarray, b: np.ndarray) -> dict:
-    """The symmetric surface distance of two brushes' displaced planes over their displaced regions."""
-    meshes = (vdm_to_vertices(a), grid_faces(len(a))), (vdm_to_vertices(b), grid_faces(len(b)))
+def brush_distance(a: np.ndarray, b: np.ndarray, scale: float = 1.0) -> dict:
+    """The symmetric surface distance of two brushes' displaced planes over their displaced regions,
+    ``a`` picked at ``scale`` x ``b``'s radius."""
+    meshes = (scale * vdm_to_vertices(a), grid_faces(len(a))), (vdm_to_vertices(b), grid_faces(len(b)))
     found = symmetric_surface_distance(*meshes, displaced_pixels(a), displaced_pixels(b))
     return {"mean": found["mean"], "max": found["max"]}
 
@@ -156,10 +159,11 @@ def main() -> int:
                 "round_trip": round_trip(estimated.vdm, rest, faces, sculpt, at), "seconds": seconds,
                 "sag": estimated.info["sag"], "stretch": estimated.info["stretch"]}
             if name == "pole":
-                for how, retessellate in (("decimated", decimated), ("remeshed", remeshed)):
+                # the ear's edge stands 0.0035 radii off the host, so a remesh's ring at rest is just past it
+                for how, retessellate, radius in (("decimated", decimated, 1.0), ("remeshed", remeshed, REMESHED)):
                     mesh = retessellate(sculpt, faces)
-                    again = vm.pick(mesh, at=at, radius=1.0, resolution=args.resolution)
-                    figures["cases"][f"pole, {how}"] = {"estimated": brush_distance(again.vdm, truth),
+                    again = vm.pick(mesh, at=at, radius=radius, resolution=args.resolution)
+                    figures["cases"][f"pole, {how}"] = {"estimated": brush_distance(again.vdm, truth, radius),
                                                         "vertices": len(mesh[0])}
             else:
                 write_ply(Path(folder) / "cap.ply", sculpt, faces)

@@ -392,3 +392,33 @@ def test_faces_that_name_no_faces_or_several_pieces_are_refused(tmp_path, capsys
 ])
 def test_bad_settings_are_refused_before_the_mesh_is_read(tmp_path, capsys, arguments, line):
     assert refused(tmp_path, capsys, tmp_path / "missing.ply", *arguments) == line
+
+
+def test_a_remeshed_sculpt_is_told_from_the_dabs_tessellation_and_gives_the_dabbed_vdm():
+    """scripts/bench_pick.py's ear (a lobe 0.85 radii high leaning 0.55 over) dabbed at the pole of an
+    icosphere cap of radius 3 R (131,857 vertices), remeshed isotropically (PyMeshLab, edges 0.4 %
+    of the cap's diagonal: every vertex new, spread evenly over the ear): the graph's map is true
+    where the host is flat, so the remesh is told by how evenly the ear is tessellated over its own
+    surface, and the map pulled towards the host; within the issue's bounds of the dabbed VDM at
+    512 px (0.0029 / 0.0127; trusted as the dab's own tessellation, 0.0039 / 0.0223 at 256 px). Its
+    edge stands 0.0035 radii off the host, so a ring at rest is just past it: picked at 1.05 R."""
+    import pymeshlab
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    from make_scenes import ear
+
+    resolution, radius = 512, 1.05
+    truth = ear(resolution)
+    rest, faces = shapes.sphere(3.0, 8, reach=2.6)
+    rest = rest - np.float32([0, 0, 3])  # the pole at the origin
+    sculpt, _ = stamp(rest, faces, truth, [Dab((0.0, 0.0, 0.0), 1.0)])
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(sculpt.astype(np.float64), faces.astype(np.int32)))
+    meshes.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PercentageValue(0.4), iterations=3)
+    remeshed = meshes.current_mesh().vertex_matrix(), meshes.current_mesh().face_matrix()
+    picked = vm.pick(remeshed, at=(0, 0, 0), radius=radius, resolution=resolution)
+    found = symmetric_surface_distance((radius * vdm_to_vertices(picked.vdm), grid_faces(resolution)),
+                                       (vdm_to_vertices(truth), grid_faces(resolution)),
+                                       displaced_pixels(picked.vdm), displaced_pixels(truth))
+    print(f"remeshed to {len(remeshed[0])} vertices: {found['mean']:.4f} / {found['max']:.4f} radii")
+    assert found["mean"] < MEAN and found["max"] < MAX, found

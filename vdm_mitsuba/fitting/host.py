@@ -16,8 +16,9 @@ it sideways), and the brush normal is weighed by area, not by how the vertices c
 to half, scripts/bench_pick.py's ear (512 px) and real Blender's cap and tube
 (tests/integration/test_pick_blender.py, 128 px) come within 0.0013 / 0.0086, 0.0013 / 0.0087 and
 0.0024 / 0.0095 radii (mean / max) of the dabbed VDM, where they were 0.0062 / 0.026, 0.0025 /
-0.012 and 0.0033 / 0.025. A strong pull undoes a detail that leans (the tube's leaning bump: 0.0073
-at 30 x this one), so the pull is weak, and a remeshed ear stays at 0.0042 / 0.017.
+0.012 and 0.0033 / 0.025; a remeshed ear (told by how evenly it is tessellated over its own
+surface) 0.0029 / 0.0129, where it was 0.0042 / 0.017. A strong pull undoes a detail that leans
+(the tube's leaning bump: 0.0073 at 30 x this one), so the pull is weak.
 The brush normal is stamp's area normal of that host, so the map, the fill and the normal are
 solved in turn until the normal settles.
 """
@@ -30,6 +31,7 @@ from ..meshes import connected_pieces, face_normals, vertex_normals
 from ..stamp import NORMAL_RADIUS_FACTOR, area_normal
 from ..wording import Words, bare
 from .heights import GRID_COUNT, HeightFill, choose_quadric
+from .bake import signed_areas
 from .mapping import uniform_laplacian, untangle
 
 BAND = 1.7  # radii: the band of surface the fill continues reaches this far from the centre
@@ -48,11 +50,15 @@ RESTING = 1e-5
 # The pull of a vertex towards its projection: s x PULL x its area (radii^2) / (t^2 + PULL_FLOOR^2),
 # t its height above the host (radii); per area, so that it weighs as much against the graph's
 # springs whatever the mesh's density. s, from 0 to 1, is how far the graph is from the tessellation
-# the dab moved, as it misplaces the vertices known at rest (RMS, radii): 0 up to GRAPH_TRUSTED (the
-# dab's own tessellations here: grids 1e-7, icospheres 0.003-0.007), 1 from GRAPH_DISTRUSTED (the
-# ear decimated 0.02-0.026; remeshed, 0.010). Its normal is then weighed by area too.
+# the dab moved (``distrust``): by how far it misplaces the vertices known at rest (RMS, radii), 0 up
+# to GRAPH_TRUSTED (the dab's own tessellations here: grids 1e-7, icospheres 0.003-0.007), 1 from
+# GRAPH_DISTRUSTED (the ear decimated 0.02-0.026); or, as a remesh keeps the graph true where the
+# host is flat (the ear remeshed: 0.0076), by how evenly the detail is tessellated over its own
+# surface, 0 up to EVEN_TRUSTED (the ear on the dab's icosphere 0.03, decimated 0.14), 1 from
+# EVEN_DISTRUSTED (remeshed, 0.78). Its normal is then weighed by area too.
 PULL, PULL_FLOOR = 0.02, 1e-3
 GRAPH_TRUSTED, GRAPH_DISTRUSTED = 0.008, 0.016
+EVEN_TRUSTED, EVEN_DISTRUSTED = 0.2, 0.6
 
 
 class Host(NamedTuple):
@@ -169,16 +175,40 @@ def resting(lift: np.ndarray, ring: np.ndarray, edges: np.ndarray, within: float
     return near & np.isin(pieces, pieces[ring])
 
 
-def graph_error(local: np.ndarray, fill: HeightFill, ring: np.ndarray, held: np.ndarray, edges: np.ndarray) -> float:
-    """RMS radii by which the graph's map onto the host, the ring held and nothing pulled, misplaces
-    the vertices ``held`` inside it, whose places are known (they lie on the host)."""
+def distrust(local: np.ndarray, faces: np.ndarray, edges: np.ndarray, fill: HeightFill, ring: np.ndarray,
+             held: np.ndarray) -> float:
+    """s, 0 to 1: how far the region's graph is from the tessellation the dab moved, the larger of
+    two signs (each ramped from its TRUSTED to its DISTRUSTED value):
+
+    - the RMS radii by which the graph's map onto the host, the ring held and nothing pulled,
+      misplaces the vertices ``held`` inside it, whose places are known (they lie on the host);
+    - how evenly the detail is tessellated over its own surface. A dab stretches the triangles it
+      moves, which at rest were as dense as those around them that stay, so at rest the detail
+      holds as many triangles per area as its surroundings; a remesh spreads them evenly over
+      the detail's surface, S times as many (S: its area over its area at rest). The sign is
+      log(density ratio) / log S; the detail's area at rest is the region's (the graph's flat map
+      onto the plane covers it) less that of the triangles held. A detail that hardly stretches
+      (S < 1.1) gives 0: there every map places it alike."""
+    def ramp(value, low, high):
+        return float(np.clip((value - low) / (high - low), 0.0, 1.0))
+
+    count = len(ring)
+    alone = RegionMap(edges, ring, np.zeros(count), np.zeros((count, 2)))
+    flat = alone.flat(local[ring, :2])
     known = held & ~ring
     if not known.any():
         return 0.0
-    count = len(ring)
-    alone = RegionMap(edges, ring, np.zeros(count), np.zeros((count, 2)))
-    plane, _ = alone.onto(alone.flat(local[ring, :2]), local[ring, 2], fill)
-    return float(np.sqrt(((plane[known] - local[known, :2]) ** 2).sum(axis=1).mean()))
+    plane, _ = alone.onto(flat, local[ring, 2], fill)
+    misplaced = float(np.sqrt(((plane[known] - local[known, :2]) ** 2).sum(axis=1).mean()))
+    kept = held[faces].all(axis=1)
+    if kept.all() or (~kept).sum() < 10:
+        return ramp(misplaced, GRAPH_TRUSTED, GRAPH_DISTRUSTED)
+    around = np.abs(signed_areas(local[faces[kept], :2])).sum()
+    hole = abs(signed_areas(flat[faces]).sum()) - around
+    stretch = 0.5 * np.linalg.norm(face_normals(local, faces[~kept]), axis=1).sum() / max(hole, 1e-30)
+    density = ((~kept).sum() / max(hole, 1e-30)) / (kept.sum() / max(around, 1e-30))
+    evened = 0.0 if stretch < 1.1 else np.log(max(density, 1.0)) / np.log(stretch)
+    return max(ramp(misplaced, GRAPH_TRUSTED, GRAPH_DISTRUSTED), ramp(evened, EVEN_TRUSTED, EVEN_DISTRUSTED))
 
 
 def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, ring: np.ndarray, band: np.ndarray,
@@ -214,8 +244,7 @@ def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, r
         lift = local[:, 2] - fill.at(local[:, :2])
         held = resting(lift, ring, edges, within)
         if trust is None:
-            trust = graph_error(local, fill, ring, held, edges)
-            trust = np.clip((trust - GRAPH_TRUSTED) / (GRAPH_DISTRUSTED - GRAPH_TRUSTED), 0.0, 1.0)
+            trust = distrust(local, faces, edges, fill, ring, held)
         region_map = RegionMap(edges, held, trust * PULL * area / (lift ** 2 + PULL_FLOOR ** 2), local[:, :2])
         start = region_map.flat(local[held, :2]) if rest is None else rest @ frame[:2].T  # the last frame's, turned
         start[held] = local[held, :2]
