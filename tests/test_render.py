@@ -307,3 +307,25 @@ def test_the_cpu_renderer_runs_dr_jit_on_one_thread_so_gradients_repeat():
         (renderer.render(v, cameras, seed=3) * weights).sum().backward()
         grads.append(v.grad.numpy())
     assert np.abs(grads[0]).max() > 0 and all(np.array_equal(grads[0], g) for g in grads[1:])
+
+
+def test_a_renderer_is_freed_when_dropped_not_left_to_the_cyclic_gc():
+    """No cycle holds a renderer's Mitsuba scene: it is freed by its last reference going, on the
+    thread that drops it. Left to the cyclic GC it was freed by whichever thread collected (tqdm's
+    monitor, a server's worker) while this one was inside Dr.Jit: issue 33's heap corruption
+    (scripts/free_race.py)."""
+    import gc
+    import weakref
+
+    faces, rest = grid_faces(8), torch.tensor(rest_positions(8), dtype=torch.float32)
+    gc.collect()
+    gc.disable()
+    try:
+        renderer = NormalRenderer(faces, len(rest), resolution=16, views=1)
+        vertices = rest.clone().requires_grad_(True)
+        renderer.render(vertices, [Camera(0.6, 0.3)]).sum().backward()
+        gone = weakref.ref(renderer)
+        del renderer
+        assert gone() is None
+    finally:
+        gc.enable()
