@@ -30,8 +30,8 @@ from ..errors import InputError
 from ..meshes import connected_pieces, face_normals, vertex_normals
 from ..stamp import NORMAL_RADIUS_FACTOR, area_normal
 from ..wording import Words, bare
-from .heights import GRID_COUNT, HeightFill, choose_quadric
 from .bake import signed_areas
+from .heights import GRID_COUNT, HeightFill, choose_quadric
 from .mapping import uniform_laplacian, untangle
 
 BAND = 1.7  # radii: the band of surface the fill continues reaches this far from the centre
