@@ -14,6 +14,7 @@ started again finds its runs: a queued one is queued again, one that was running
 studio was killed shows as interrupted (with its checkpoint, if one was written).
 """
 import dataclasses
+import gc
 import json
 import queue
 import threading
@@ -209,6 +210,10 @@ class RunQueue:
                     continue
                 self._set(run, RUNNING)
             self._execute(run)
+            # Whatever cyclic garbage a run leaves is freed here, on the thread that ran Dr.Jit, not by
+            # a server thread's collection while the next run is inside Dr.Jit (docs/fidelity.md,
+            # "Freed where it was made").
+            gc.collect()
 
     def _execute(self, run: Run) -> None:
         first = None  # (iteration, time) of the first callback
