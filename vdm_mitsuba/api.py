@@ -203,7 +203,8 @@ def harvest(mesh=None, *, config=None, out=None, say=None, **options) -> list:
              (same vertices), a path or a pair.  min_radius, max_radius, resolution, up_axis: as
              the command's flags.  config: a TOML path or dict with a [harvest] table.
     out    : a new (or empty) folder to write NAME.exr / .toml / .png per brush, the contact
-             sheet, the index and the Blender library into; None writes nothing.  say: called
+             sheet, the index and the Blender library into (arrays given are written into it as
+             sculpt.ply and sculpt.base.ply, which the TOMLs name); None writes nothing.  say: called
              with one line per brush as it is written, one per detail whose pick is refused
              (left out), or the one line that no detail was found (default: nothing).
     A sculpt with no detail gives []; bad input raises InputError, nothing written.

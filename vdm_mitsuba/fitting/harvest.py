@@ -47,6 +47,7 @@ DIAGONAL_SHARE = 0.25  # --max-radius 0: this share of the mesh's bounding diago
 # smallest radius whose ring is at rest, and the brush is picked at CLEAR x that one (a ring just
 # at rest lies where the skirt is below pick's threshold, not at 0).
 CURVED, CORE, SKIRT, CLEAR = 2.0, 10, 1.5, 1.25
+CROP = 1.5  # brush radii: a round trip stamps and measures the surface within this of the centre
 
 
 class Detail(NamedTuple):
@@ -292,6 +293,8 @@ def harvest_from_config(config: RunConfig, out: Path | None, inputs: PickInputs,
     and picked, written into folder ``out`` (checked by ``check_folder``; None writes nothing),
     ``say`` called with a line per brush written, or the line that no detail was found."""
     stem = Path(config.harvest.mesh).stem or "sculpt"
+    if inputs.welded is None:  # welded once: every detail's pick and round trip reuse it
+        inputs = inputs._replace(welded=weld_sculpt(inputs.mesh, inputs.base))
     harvested, threshold = harvest_brushes(inputs, config.harvest, stem, say)
     if not harvested:
         say(threshold_words(config.harvest, threshold))
@@ -318,7 +321,12 @@ def round_trip(inputs: PickInputs, harvested: Harvested) -> dict:
         rest[region] = on_host
     else:
         rest = np.asarray(inputs.base.vertices, np.float64)[welded.first]
-    return stamped_back(rest, welded.faces, sculpt, harvested)
+    # the triangles near the brush only: a dab moves nothing past its radius, and its normal is
+    # taken within half of it
+    near = np.sqrt(((rest - harvested.detail.at) ** 2).sum(axis=1)) < CROP * harvested.detail.radius
+    faces = welded.faces[near[welded.faces].any(axis=1)]
+    used, faces = np.unique(faces, return_inverse=True)
+    return stamped_back(rest[used], faces.reshape(-1, 3), sculpt[used], harvested)
 
 
 def stamped_back(rest: np.ndarray, faces: np.ndarray, sculpt: np.ndarray, harvested: Harvested) -> dict:
