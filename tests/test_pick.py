@@ -399,9 +399,10 @@ def test_a_remeshed_sculpt_is_told_from_the_dabs_tessellation_and_gives_the_dabb
     icosphere cap of radius 3 R (131,857 vertices), remeshed isotropically (PyMeshLab, edges 0.4 %
     of the cap's diagonal: every vertex new, spread evenly over the ear): the graph's map is true
     where the host is flat, so the remesh is told by how evenly the ear is tessellated over its own
-    surface, and the map pulled towards the host; within the issue's bounds of the dabbed VDM at
-    512 px (0.0029 / 0.0127; trusted as the dab's own tessellation, 0.0039 / 0.0223 at 256 px). Its
-    edge stands 0.0035 radii off the host, so a ring at rest is just past it: picked at 1.05 R."""
+    surface, the map pulled towards the host and the ear's lean undone (vdm_mitsuba.fitting.host);
+    within the issue's bounds of the dabbed VDM at 512 px (0.0014 / 0.0087; trusted as the dab's own
+    tessellation, 0.0042 / 0.017). Its edge stands 0.0035 radii off the host, so a ring at rest is
+    just past it: picked at 1.05 R. Real Blender's remeshes: tests/integration/test_remesh_blender.py."""
     import pymeshlab
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))

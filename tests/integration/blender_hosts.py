@@ -8,15 +8,17 @@ numpy only). SPEC names:
 - ``hosts``: NAME -> ``{"kind": "sphere", "radius", "subdivisions", "lowest"}`` (an icosphere's
   cap: the vertices below z = ``lowest`` deleted) or ``{"kind": "cylinder", "radius",
   "segments", "length", "rings"}`` (an open tube along Y, ``rings`` cuts along its length);
-- ``sculpts``: each ``{"name", "host", "location", "radius", "decimate"}``: one dab at
+- ``sculpts``: each ``{"name", "host", "location", "radius", "decimate", "voxel"}``: one dab at
   ``location`` (on the host, mesh units) of ``radius``, strength 1, constant falloff, area plane,
-  on the host at rest; ``decimate`` (a ratio, or null) also writes the sculpt re-tessellated. Or
+  on the host at rest; ``decimate`` (a ratio, or null) and ``voxel`` (a voxel size, or null) also
+  write the sculpt re-tessellated. Or
   ``"dabs"``: a list of ``{"location", "radius", "script"}``, dabbed in turn, each with the brush
   its own make_brush.py makes (``script`` left out: the brush already active).
 
 It writes HOST_rest.ply / .obj (the host at rest, for ``--base``) and NAME.ply / .obj (the
 sculpt), with Blender's exporters and their defaults (PLY Z up, OBJ Y up with UVs and normals),
-NAME_decimated.ply / .obj (a Decimate modifier, collapse, applied) where asked, and
+NAME_decimated.ply / .obj (a Decimate modifier, collapse, applied) and NAME_voxel.ply / .obj
+(a Remesh modifier, voxel) where asked, and
 NAME_sculpted.npy (the (V, 3) sculpted vertices in Blender's order; HOST_rest.npy and
 HOST_faces.npy the rest vertices and triangles), and prints one JSON line: Blender's version
 and each file's vertex and polygon counts.
@@ -146,6 +148,19 @@ def decimated(obj, ratio: float):
     return copy
 
 
+def voxel_remeshed(obj, size: float):
+    """A copy of ``obj`` remeshed by a Remesh modifier (voxel, ``size``), applied, as Sculpt Mode's
+    Voxel Remesh does: every vertex new, spread evenly over the surface."""
+    copy = obj.copy()
+    copy.data = obj.data.copy()
+    bpy.context.scene.collection.objects.link(copy)
+    modifier = copy.modifiers.new("Remesh", "REMESH")
+    modifier.mode, modifier.voxel_size = "VOXEL", size
+    bpy.context.view_layer.objects.active = copy
+    bpy.ops.object.modifier_apply(modifier="Remesh")
+    return copy
+
+
 def remove(obj):
     mesh = obj.data
     bpy.data.objects.remove(obj)
@@ -177,6 +192,10 @@ def main(spec_path):
         if sculpt.get("decimate"):
             copy = decimated(obj, sculpt["decimate"])
             files.update(export_both(copy, out, f"{sculpt['name']}_decimated"))
+            remove(copy)
+        if sculpt.get("voxel"):
+            copy = voxel_remeshed(obj, sculpt["voxel"])
+            files.update(export_both(copy, out, f"{sculpt['name']}_voxel"))
             remove(copy)
     print(json.dumps({"version": bpy.app.version_string, "files": files}))
 

@@ -1,0 +1,75 @@
+"""``pick`` on sculpts real Blender 5.0.1 remeshed: scripts/bench_pick.py's ear (scripts/make_scenes.py,
+a lobe 0.85 radii high leaning 0.55 over) dabbed by Blender's VDM draw brush at the top of a
+closed icosphere of radius 3 R (blender_hosts.py), then Sculpt Mode's Voxel Remesh (a Remesh
+modifier, voxel size 0.02 R) and an isotropic remesh (PyMeshLab); every vertex new, spread
+evenly over the sculpt. The truth is the VDM that was dabbed. Skipped without Blender, failed
+instead under VDM_REQUIRE_BLENDER=1."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_blender import blender_python
+
+import vdm_mitsuba as vm
+from vdm_mitsuba.assets.library import write_brush_script
+from vdm_mitsuba.exchange.images import write_exr
+from vdm_mitsuba.exchange.meshes import read_mesh_file
+from vdm_mitsuba.fitting.targets import displaced_pixels
+from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
+from vdm_mitsuba.meshes import symmetric_surface_distance
+from vdm_mitsuba.vdm import pixel_positions, sample
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
+from make_scenes import ear
+
+RESOLUTION = 256
+TOP = (0.0, 0.0, 3.0)
+# The ear's edge stands 0.0035 radii off the host, so a remesh's ring at rest is just past it.
+RADIUS = 1.05
+MEAN, MAX = 0.003, 0.02  # the issue's bounds, radii (symmetric surface distance to the dabbed VDM)
+
+
+@pytest.fixture(scope="module")
+def sculpts(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("remeshed")
+    write_exr(tmp / "ear.exr", ear(256))
+    write_brush_script(tmp / "ear.exr", tmp / "make_brush.py")
+    spec = {"out": str(tmp), "script": str(tmp / "make_brush.py"),
+            "hosts": {"sphere": {"kind": "sphere", "radius": 3, "subdivisions": 7, "lowest": -4}},
+            "sculpts": [{"name": "ear", "host": "sphere", "location": list(TOP), "radius": 1.0, "voxel": 0.02}]}
+    (tmp / "spec.json").write_text(json.dumps(spec))
+    done = subprocess.run([blender_python(), str(Path(__file__).with_name("blender_hosts.py")), str(tmp / "spec.json")],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return tmp
+
+
+def distance(picked: np.ndarray) -> dict:
+    """Symmetric surface distance (radii of the dab) of a brush picked at RADIUS to the dabbed VDM."""
+    truth = sample(ear(256), pixel_positions(RESOLUTION))
+    return symmetric_surface_distance((RADIUS * vdm_to_vertices(picked), grid_faces(RESOLUTION)),
+                                      (vdm_to_vertices(truth), grid_faces(RESOLUTION)),
+                                      displaced_pixels(picked), displaced_pixels(truth))
+
+
+def isotropic(path: Path, edge: float) -> tuple:
+    import pymeshlab
+
+    mesh = read_mesh_file(path)
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int32)))
+    meshes.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PureValue(edge), iterations=3)
+    return meshes.current_mesh().vertex_matrix(), meshes.current_mesh().face_matrix()
+
+
+@pytest.mark.parametrize("how", ["voxel", "isotropic"])
+def test_a_remeshed_sculpt_gives_the_dabbed_vdm(sculpts, how):
+    mesh = sculpts / "ear_voxel.ply" if how == "voxel" else isotropic(sculpts / "ear.ply", 0.03)
+    picked = vm.pick(mesh, at=TOP, radius=RADIUS, resolution=RESOLUTION)
+    found = distance(picked.vdm)
+    print(f"{how} remesh: {found['mean']:.4f} / {found['max']:.4f} radii from the dabbed VDM, the map's worst "
+          f"stretch {picked.info['stretch']:.2f}x")
+    assert found["mean"] < MEAN and found["max"] < MAX
