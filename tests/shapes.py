@@ -63,3 +63,17 @@ def l_shape(resolution: int) -> np.ndarray:
     bar = lambda along, across: np.exp(-(across / 0.12) ** 2) * np.clip(1 - ((along - 0.05) / 0.45) ** 8, 0, 1)  # noqa: E731
     height = np.maximum(bar(x, y + 0.3), bar(y, x + 0.3))
     return zero_border(np.stack([0.1 * height, 0 * height, 0.4 * height], axis=-1).astype(np.float32))
+
+
+def remeshed(vertices: np.ndarray, faces: np.ndarray, edge: float | None = None,
+             percent: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh remeshed with even edges (PyMeshLab's isotropic explicit remeshing, 3 passes): of
+    ``edge`` mesh units, or ``percent`` of its bounding diagonal. Every vertex new, spread evenly
+    over the surface, as a remeshed sculpt has them."""
+    import pymeshlab
+
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(np.asarray(vertices, np.float64), np.asarray(faces, np.int32)))
+    length = pymeshlab.PureValue(edge) if edge is not None else pymeshlab.PercentageValue(percent)
+    meshes.meshing_isotropic_explicit_remeshing(targetlen=length, iterations=3)
+    return meshes.current_mesh().vertex_matrix(), meshes.current_mesh().face_matrix()

@@ -403,8 +403,6 @@ def test_a_remeshed_sculpt_is_told_from_the_dabs_tessellation_and_gives_the_dabb
     within the issue's bounds of the dabbed VDM at 512 px (0.0014 / 0.0087; trusted as the dab's own
     tessellation, 0.0042 / 0.017). Its edge stands 0.0035 radii off the host, so a ring at rest is
     just past it: picked at 1.05 R. Real Blender's remeshes: tests/integration/test_remesh_blender.py."""
-    import pymeshlab
-
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
     from make_scenes import ear
 
@@ -413,10 +411,7 @@ def test_a_remeshed_sculpt_is_told_from_the_dabs_tessellation_and_gives_the_dabb
     rest, faces = shapes.sphere(3.0, 8, reach=2.6)
     rest = rest - np.float32([0, 0, 3])  # the pole at the origin
     sculpt, _ = stamp(rest, faces, truth, [Dab((0.0, 0.0, 0.0), 1.0)])
-    meshes = pymeshlab.MeshSet()
-    meshes.add_mesh(pymeshlab.Mesh(sculpt.astype(np.float64), faces.astype(np.int32)))
-    meshes.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PercentageValue(0.4), iterations=3)
-    remeshed = meshes.current_mesh().vertex_matrix(), meshes.current_mesh().face_matrix()
+    remeshed = shapes.remeshed(sculpt, faces, percent=0.4)
     picked = vm.pick(remeshed, at=(0, 0, 0), radius=radius, resolution=resolution)
     found = symmetric_surface_distance((radius * vdm_to_vertices(picked.vdm), grid_faces(resolution)),
                                        (vdm_to_vertices(truth), grid_faces(resolution)),

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shapes import remeshed
 from test_blender import blender_python
 
 import vdm_mitsuba as vm
@@ -55,19 +56,13 @@ def distance(picked: np.ndarray) -> dict:
                                       displaced_pixels(picked), displaced_pixels(truth))
 
 
-def isotropic(path: Path, edge: float) -> tuple:
-    import pymeshlab
-
-    mesh = read_mesh_file(path)
-    meshes = pymeshlab.MeshSet()
-    meshes.add_mesh(pymeshlab.Mesh(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int32)))
-    meshes.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PureValue(edge), iterations=3)
-    return meshes.current_mesh().vertex_matrix(), meshes.current_mesh().face_matrix()
-
-
 @pytest.mark.parametrize("how", ["voxel", "isotropic"])
 def test_a_remeshed_sculpt_gives_the_dabbed_vdm(sculpts, how):
-    mesh = sculpts / "ear_voxel.ply" if how == "voxel" else isotropic(sculpts / "ear.ply", 0.03)
+    if how == "voxel":
+        mesh = sculpts / "ear_voxel.ply"
+    else:
+        sculpt = read_mesh_file(sculpts / "ear.ply")
+        mesh = remeshed(sculpt.vertices, sculpt.faces, edge=0.03)
     picked = vm.pick(mesh, at=TOP, radius=RADIUS, resolution=RESOLUTION)
     found = distance(picked.vdm)
     print(f"{how} remesh: {found['mean']:.4f} / {found['max']:.4f} radii from the dabbed VDM, the map's worst "

@@ -261,9 +261,9 @@ def _named_radius(err: InputError) -> float | None:
 
 def harvest_brushes(inputs: PickInputs, config: HarvestConfig, stem: str, say=print) -> tuple[list, float]:
     """(every detail's ``Harvested``, the threshold in mesh units); nothing written. A detail whose
-    pick is refused is left out, ``say`` given the line why."""
+    pick is refused is left out, ``say`` given the line why. ``inputs`` welded once (``welded``), so
+    that every pick reuses the weld, its border and normals."""
     details, threshold, mesh = find_details(inputs, config, stem)
-    inputs = inputs._replace(welded=mesh.welded)  # every pick of it reuses the weld, its border and normals
     if mesh.rest is None:
         scale = (f"--max-radius {config.max_radius:g}" if config.max_radius else
                  f"{DIAGONAL_SHARE:g} of the mesh's bounding diagonal, {DIAGONAL_SHARE * mesh.diagonal:.4g} units; "
@@ -310,23 +310,19 @@ def threshold_words(config: HarvestConfig, threshold: float):
     return f"{config.mesh or 'the sculpt'}: no detail {how} with a height of at least {DETAIL:g} of its radius; " \
            "nothing written"
 
-def round_trip(inputs: PickInputs, harvested: Harvested) -> dict:
+def round_trip(mesh: Sculpt, harvested: Harvested) -> dict:
     """``stamped_back`` on the host at rest: the base's, else the one the brush's pick estimated under
-    its region (the sculpt elsewhere)."""
-    welded = inputs.welded if inputs.welded is not None else weld_sculpt(inputs.mesh, inputs.base)
-    sculpt = np.asarray(inputs.mesh.vertices, np.float64)[welded.first]
-    if inputs.base is None:
-        rest = sculpt.copy()
+    its region (the sculpt elsewhere), over the triangles near the brush only (a dab moves nothing
+    past its radius, and takes its normal within half of it)."""
+    if mesh.rest is None:
+        rest = mesh.sculpt.copy()
         region, on_host = harvested.brush.info["rest"]
         rest[region] = on_host
     else:
-        rest = np.asarray(inputs.base.vertices, np.float64)[welded.first]
-    # the triangles near the brush only: a dab moves nothing past its radius, and its normal is
-    # taken within half of it
+        rest = mesh.rest
     near = np.sqrt(((rest - harvested.detail.at) ** 2).sum(axis=1)) < CROP * harvested.detail.radius
-    faces = welded.faces[near[welded.faces].any(axis=1)]
-    used, faces = np.unique(faces, return_inverse=True)
-    return stamped_back(rest[used], faces.reshape(-1, 3), sculpt[used], harvested)
+    used, faces = np.unique(mesh.faces[near[mesh.faces].any(axis=1)], return_inverse=True)
+    return stamped_back(rest[used], faces.reshape(-1, 3), mesh.sculpt[used], harvested)
 
 
 def stamped_back(rest: np.ndarray, faces: np.ndarray, sculpt: np.ndarray, harvested: Harvested) -> dict:
@@ -384,17 +380,19 @@ def write_folder(harvested: list, inputs: PickInputs, config: HarvestConfig, out
     shutil.rmtree(partial, ignore_errors=True)
     partial.mkdir(parents=True)
     try:
-        # meshes given as arrays are written into the folder, so that each TOML repeats its pick
-        given = (("mesh", "sculpt.ply", inputs.mesh), ("base", "sculpt.base.ply", inputs.base))
-        arrays = {keyword: str(write_ply(partial / name, mesh.vertices, mesh.faces) and out.resolve() / name)
-                  for keyword, name, mesh in given if mesh is not None and not getattr(config, keyword)}
+        arrays = {}  # meshes given as arrays are written into the folder, so that each TOML repeats its pick
+        for keyword, name, given in (("mesh", "sculpt.ply", inputs.mesh), ("base", "sculpt.base.ply", inputs.base)):
+            if given is not None and not getattr(config, keyword):
+                write_ply(partial / name, given.vertices, given.faces)
+                arrays[keyword] = str(out.resolve() / name)
         config = replace(config, **arrays)
+        mesh = welded_sculpt(inputs)
         rows, sheets, renders = [], [], can_render()
         for item in harvested:
             detail, brush = item
             brush.config = replace(brush.config, pick=replace(brush.config.pick, **arrays))
             save_pick(brush, RunFolder(partial / f"{detail.name}.exr"))
-            trip = round_trip(inputs, item)
+            trip = round_trip(mesh, item)
             rows.append({"name": detail.name, "at": list(detail.at), "radius": detail.radius,
                          "height": detail.height, "view": brush.config.pick.view,
                          "distance": brush.info["distance"], "round_trip": trip})

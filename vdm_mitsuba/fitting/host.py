@@ -197,12 +197,12 @@ def distrust(local: np.ndarray, faces: np.ndarray, edges: np.ndarray, fill: Heig
     def ramp(value, low, high):
         return float(np.clip((value - low) / (high - low), 0.0, 1.0))
 
-    count = len(ring)
-    alone = RegionMap(edges, ring, np.zeros(count), np.zeros((count, 2)))
-    flat = alone.flat(local[ring, :2])
     known = held & ~ring
     if not known.any():
         return 0.0
+    count = len(ring)
+    alone = RegionMap(edges, ring, np.zeros(count), np.zeros((count, 2)))
+    flat = alone.flat(local[ring, :2])
     plane, _ = alone.onto(flat, local[ring, 2], fill)
     misplaced = float(np.sqrt(((plane[known] - local[known, :2]) ** 2).sum(axis=1).mean()))
     kept = held[faces].all(axis=1)
