@@ -47,6 +47,7 @@ from vdm_mitsuba.fitting.targets import displaced_pixels
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
 from vdm_mitsuba.meshes import symmetric_surface_distance
 from vdm_mitsuba.stamp import Dab, stamp
+from vdm_mitsuba.vdm import at_radius
 
 ROOT = Path(__file__).resolve().parent.parent
 SPHERE, CAP = 3.0, 1.2  # brush radii: the sphere's radius, and how far down from its top the cap reaches
@@ -90,7 +91,8 @@ def remeshed(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.nd
 def brush_distance(a: np.ndarray, b: np.ndarray, scale: float = 1.0) -> dict:
     """The symmetric surface distance of two brushes' displaced planes over their displaced regions,
     ``a`` picked at ``scale`` x ``b``'s radius."""
-    meshes = (scale * vdm_to_vertices(a), grid_faces(len(a))), (vdm_to_vertices(b), grid_faces(len(b)))
+    b = at_radius(b, scale, len(a))  # b as a brush of a's radius holds it
+    meshes = (scale * vdm_to_vertices(a), grid_faces(len(a))), (scale * vdm_to_vertices(b), grid_faces(len(b)))
     found = symmetric_surface_distance(*meshes, displaced_pixels(a), displaced_pixels(b))
     return {"mean": found["mean"], "max": found["max"]}
 

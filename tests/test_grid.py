@@ -2,7 +2,7 @@
 import numpy as np
 
 from vdm_mitsuba.grid import grid_faces, grid_uvs, rest_positions, vdm_to_vertices, vertices_to_vdm
-from vdm_mitsuba.vdm import pixel_positions, resample, sample, zero_border
+from vdm_mitsuba.vdm import at_radius, pixel_positions, resample, sample, zero_border
 
 
 def test_pixel_positions_follow_blender():
@@ -42,3 +42,12 @@ def test_resample_is_identity_at_same_resolution_and_zero_border():
     assert resample(vdm, 8) is not vdm and np.array_equal(resample(vdm, 8), vdm)
     z = zero_border(vdm)
     assert z[0].sum() == z[-1].sum() == z[:, 0].sum() == z[:, -1].sum() == 0 and z[1:-1, 1:-1].min() == 1
+
+
+def test_a_brush_held_at_twice_its_radius_is_half_as_large_and_zero_beyond_it():
+    rng = np.random.default_rng(3)
+    vdm = zero_border(rng.normal(size=(32, 32, 3)).astype(np.float32))
+    assert np.allclose(at_radius(vdm, 1.0, 32), vdm)
+    held = at_radius(vdm, 2.0, 64)  # the pixel centres of the inner half are vdm's own
+    assert np.allclose(held[16:48, 16:48], vdm / 2, atol=1e-6)
+    assert np.abs(held[:15]).max() == 0 and np.abs(held[:, 49:]).max() == 0

@@ -18,7 +18,7 @@ from vdm_mitsuba.fitting.targets import displaced_pixels
 from vdm_mitsuba.grid import grid_faces, vdm_to_vertices
 from vdm_mitsuba.meshes import symmetric_surface_distance
 from vdm_mitsuba.stamp import Dab, stamp
-from vdm_mitsuba.vdm import pixel_positions, zero_border
+from vdm_mitsuba.vdm import at_radius, pixel_positions, zero_border
 
 RESOLUTION = 64
 BUMP = shapes.leaning_bump(RESOLUTION, twist=-0.2, radius=0.7)  # sheared: its top leans 0.3 radii and twists
@@ -413,8 +413,9 @@ def test_a_remeshed_sculpt_is_told_from_the_dabs_tessellation_and_gives_the_dabb
     sculpt, _ = stamp(rest, faces, truth, [Dab((0.0, 0.0, 0.0), 1.0)])
     remeshed = shapes.remeshed(sculpt, faces, percent=0.4)
     picked = vm.pick(remeshed, at=(0, 0, 0), radius=radius, resolution=resolution)
+    held = at_radius(truth, radius, resolution)  # the dabbed VDM as the larger brush holds it
     found = symmetric_surface_distance((radius * vdm_to_vertices(picked.vdm), grid_faces(resolution)),
-                                       (vdm_to_vertices(truth), grid_faces(resolution)),
-                                       displaced_pixels(picked.vdm), displaced_pixels(truth))
+                                       (radius * vdm_to_vertices(held), grid_faces(resolution)),
+                                       displaced_pixels(picked.vdm), displaced_pixels(held))
     print(f"remeshed to {len(remeshed[0])} vertices: {found['mean']:.4f} / {found['max']:.4f} radii")
     assert found["mean"] < MEAN and found["max"] < MAX, found

@@ -54,6 +54,13 @@ def resample(vdm: np.ndarray, resolution: int) -> np.ndarray:
     return sample(vdm, pixel_positions(resolution))
 
 
+def at_radius(vdm: np.ndarray, scale: float, resolution: int) -> np.ndarray:
+    """(resolution, resolution, 3) the brush ``vdm`` as a brush ``scale`` x its radius would hold
+    it: the same displacement in the larger brush's units, the host at rest (Blender's extended
+    border) where ``vdm`` ends."""
+    return sample(vdm, scale * pixel_positions(resolution)) / np.float32(scale)
+
+
 def border_pixels(vdm: np.ndarray) -> np.ndarray:
     """(4R, 3) the outer ring of an (R, R, 3) VDM (corners twice): what Blender extends outwards."""
     return np.concatenate([vdm[0], vdm[-1], vdm[:, 0], vdm[:, -1]])

@@ -8,10 +8,12 @@ numpy only). SPEC names:
 - ``hosts``: NAME -> ``{"kind": "sphere", "radius", "subdivisions", "lowest"}`` (an icosphere's
   cap: the vertices below z = ``lowest`` deleted) or ``{"kind": "cylinder", "radius",
   "segments", "length", "rings"}`` (an open tube along Y, ``rings`` cuts along its length);
-- ``sculpts``: each ``{"name", "host", "location", "radius", "decimate", "voxel"}``: one dab at
-  ``location`` (on the host, mesh units) of ``radius``, strength 1, constant falloff, area plane,
-  on the host at rest; ``decimate`` (a ratio, or null) and ``voxel`` (a voxel size, or null) also
-  write the sculpt re-tessellated. Or
+- ``sculpts``: each ``{"name", "host", "location", "radius", "decimate", "voxel", "dyntopo"}``: one
+  dab at ``location`` (on the host, mesh units) of ``radius``, strength 1, constant falloff, area
+  plane, on the host at rest; ``decimate`` (a ratio, or null) and ``voxel`` (a voxel size, or
+  null) also write the sculpt re-tessellated; ``dyntopo`` (a detail per mesh unit, or null) dabs
+  a copy of the host with Dynamic Topology on (constant detail), which re-tessellates what the
+  stroke touches as it sculpts. Or
   ``"dabs"``: a list of ``{"location", "radius", "script"}``, dabbed in turn, each with the brush
   its own make_brush.py makes (``script`` left out: the brush already active).
 
@@ -127,6 +129,11 @@ def dab_once(obj, rest: np.ndarray, sculpt: dict) -> np.ndarray:
     obj.matrix_world = top_view_turn()
     bpy.ops.object.mode_set(mode="SCULPT")
     window, area, region = blender_dab.viewport()
+    if sculpt.get("dyntopo"):
+        with bpy.context.temp_override(window=window, area=area, region=region):
+            bpy.ops.sculpt.dynamic_topology_toggle()
+        settings = bpy.context.scene.tool_settings.sculpt
+        settings.detail_type_method, settings.constant_detail_resolution = "CONSTANT", sculpt["dyntopo"]
     # the stroke's location is in the object's own coordinates
     for one in sculpt.get("dabs", [sculpt]):
         if "script" in one:  # this dab's own brush, made and made active as an artist's Run Script does
@@ -137,11 +144,17 @@ def dab_once(obj, rest: np.ndarray, sculpt: dict) -> np.ndarray:
     return positions(obj)
 
 
-def decimated(obj, ratio: float):
-    """A copy of ``obj`` re-tessellated by a Decimate modifier (collapse, ``ratio``), applied."""
+def copied(obj):
+    """A copy of ``obj`` and its mesh, in the scene."""
     copy = obj.copy()
     copy.data = obj.data.copy()
     bpy.context.scene.collection.objects.link(copy)
+    return copy
+
+
+def decimated(obj, ratio: float):
+    """A copy of ``obj`` re-tessellated by a Decimate modifier (collapse, ``ratio``), applied."""
+    copy = copied(obj)
     copy.modifiers.new("Decimate", "DECIMATE").ratio = ratio
     bpy.context.view_layer.objects.active = copy
     bpy.ops.object.modifier_apply(modifier="Decimate")
@@ -187,6 +200,8 @@ def main(spec_path):
         files.update(export_both(obj, out, f"{name}_rest"))
     for sculpt in spec["sculpts"]:
         obj, rest = hosts[sculpt["host"]]
+        if sculpt.get("dyntopo"):  # its stroke re-tessellates the mesh: the host itself is left as it is
+            obj = copied(obj)
         np.save(out / f"{sculpt['name']}_sculpted.npy", dab_once(obj, rest, sculpt))
         files.update(export_both(obj, out, sculpt["name"]))
         if sculpt.get("decimate"):
@@ -197,6 +212,8 @@ def main(spec_path):
             copy = voxel_remeshed(obj, sculpt["voxel"])
             files.update(export_both(copy, out, f"{sculpt['name']}_voxel"))
             remove(copy)
+        if sculpt.get("dyntopo"):
+            remove(obj)
     print(json.dumps({"version": bpy.app.version_string, "files": files}))
 
 

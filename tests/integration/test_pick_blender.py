@@ -32,8 +32,8 @@ HOSTS = {"sphere": {"kind": "sphere", "radius": 3, "subdivisions": 7, "lowest": 
 # for 126k vertices on the cap) hold at these hosts' density: measured 0.0011-0.0017 mean,
 # 0.0061-0.0089 max (the exact inverse, the density's floor: 0.0005-0.0013, 0.0028-0.0089).
 MEAN, MAX = 0.003, 0.02
-# Re-tessellated at half the vertices, the issue's bounds too: measured 0.0013 / 0.0087 on the cap
-# and 0.0024 / 0.0095 on the tube, whose decimated surface is the sculpt's to 1.5e-7, so its error
+# Re-tessellated at half the vertices, the issue's bounds too: measured 0.0012 / 0.0077 on the cap
+# and 0.0028 / 0.0112 on the tube, whose decimated surface is the sculpt's to 1.5e-7, so its error
 # is the map's (vdm_mitsuba.fitting.host: without the pull and the even normal, 0.0033 / 0.025).
 DECIMATED_MEAN, DECIMATED_MAX = MEAN, MAX
 DOWN = np.radians(20)  # the off-axis dab on the sphere: 20 degrees from the pole

@@ -14,13 +14,14 @@ the more each vertex is pulled towards its projection onto the host, and the mor
 stands above it (a detail's skirt rested about under where it lies now, by as far as a dab moved
 it sideways), and the brush normal is weighed by area, not by how the vertices crowd. Decimated
 to half, scripts/bench_pick.py's ear (512 px) and real Blender's cap and tube
-(tests/integration/test_pick_blender.py, 128 px) come within 0.0013 / 0.0086, 0.0013 / 0.0087 and
-0.0024 / 0.0095 radii (mean / max) of the dabbed VDM, where they were 0.0062 / 0.026, 0.0025 /
+(tests/integration/test_pick_blender.py, 128 px) come within 0.0010 / 0.0070, 0.0012 / 0.0077 and
+0.0028 / 0.0112 radii (mean / max) of the dabbed VDM, where they were 0.0062 / 0.026, 0.0025 /
 0.012 and 0.0033 / 0.025. A strong pull undoes a detail that leans (the tube's leaning bump:
 0.0073 at 30 x this one), so the pull is weak, and the graph squeezes a leaning detail's top;
-where that squeeze is undone by the detail's lean fitted to the map (``unleaned``), the map pulled
-hard towards the projection less that lean is taken: a remeshed ear (told by how evenly it is
-tessellated over its own surface) comes within 0.0014 / 0.0090, where it was 0.0042 / 0.017.
+that squeeze is undone by the detail's lean fitted to the map (``unleaned``), the map pulled hard
+towards the projection less that lean, as far as the graph is distrusted: a remeshed ear (told
+by how evenly it is tessellated over its own surface) comes within 0.0014 / 0.0090, where it was
+0.0042 / 0.017, and real Blender's Dynamic Topology dab of it 0.0013 / 0.0050.
 The brush normal is stamp's area normal of that host, so the map, the fill and the normal are
 solved in turn until the normal settles.
 """
@@ -34,7 +35,7 @@ from ..stamp import NORMAL_RADIUS_FACTOR, area_normal
 from ..wording import Words, bare
 from .bake import signed_areas
 from .heights import GRID_COUNT, HeightFill, choose_quadric
-from .mapping import uniform_laplacian, untangle, worst_stretch
+from .mapping import uniform_laplacian, untangle
 
 BAND = 1.7  # radii: the band of surface the fill continues reaches this far from the centre
 SAMPLES = 400  # band vertices the fill passes through at most: all of the ring, the rest by index stride
@@ -62,8 +63,8 @@ PULL, PULL_FLOOR = 0.02, 1e-3
 GRAPH_TRUSTED, GRAPH_DISTRUSTED = 0.008, 0.016
 EVEN_TRUSTED, EVEN_DISTRUSTED = 0.2, 0.6
 # The pull towards the projection less the detail's lean (``unleaned``): s x LEAN_PULL x its area,
-# whatever its height; taken where it cuts the map's worst stretch to LEANED_RELIEF of the graph's.
-LEAN_PULL, LEANED_RELIEF = 300.0, 0.75
+# whatever its height, so that a trusted graph (s = 0) keeps its own map.
+LEAN_PULL = 300.0
 
 
 class Host(NamedTuple):
@@ -216,24 +217,19 @@ def distrust(local: np.ndarray, faces: np.ndarray, edges: np.ndarray, fill: Heig
     return max(ramp(misplaced, GRAPH_TRUSTED, GRAPH_DISTRUSTED), ramp(evened, EVEN_TRUSTED, EVEN_DISTRUSTED))
 
 
-def unleaned(plane: np.ndarray, height: np.ndarray, local: np.ndarray, faces: np.ndarray, edges: np.ndarray,
-             held: np.ndarray, lift: np.ndarray, pull: np.ndarray, area: np.ndarray, fill: HeightFill) -> tuple:
-    """The map of a re-tessellated region (``plane`` (N, 2), ``height`` (N,) as the graph and its pull
-    placed it) or, where it squeezes less, the map pulled by ``pull`` (N,) towards the sculpt's
-    projection moved back by the detail's lean: the sideways offset of the graph's places from the
-    projection, fitted as c1 t + c2 t^2 of the height t above the host (``lift``) over the vertices
-    not ``held``, by area. The graph alone squeezes a leaning detail's top against the ring (the
-    remeshed ear: a triangle stretched 12 x); the lean undoes the squeeze where the detail leans as
-    a whole, and is taken when it cuts the worst stretch to LEANED_RELIEF of the graph's or less."""
+def unleaned(plane: np.ndarray, local: np.ndarray, edges: np.ndarray, held: np.ndarray, lift: np.ndarray,
+             pull: np.ndarray, area: np.ndarray, fill: HeightFill) -> tuple:
+    """The places (N, 2) and heights (N,) of a re-tessellated region mapped again from the graph's
+    map ``plane`` (N, 2), pulled by ``pull`` (N,) towards the sculpt's projection moved back by the
+    detail's lean: the sideways offset of the graph's places from the projection, fitted as
+    c1 t + c2 t^2 of the height t above the host (``lift``) over the vertices not ``held``, by area.
+    The graph alone squeezes a leaning detail's top against the ring (the remeshed ear: a triangle
+    stretched 12 x, 6.7 unleaned); the lean keeps what the graph says of the detail as a whole."""
     free = ~held
     powers = np.stack([lift, lift ** 2], axis=1)
     weight = np.sqrt(area[free])[:, None]
     lean, *_ = np.linalg.lstsq(weight * powers[free], weight * (plane[free] - local[free, :2]), rcond=None)
-    leaning = RegionMap(edges, held, pull, local[:, :2] + powers @ lean)
-    other, other_height = leaning.onto(plane, local[held, 2], fill)
-    if worst_stretch(local, faces, (other + 1) / 2) <= LEANED_RELIEF * worst_stretch(local, faces, (plane + 1) / 2):
-        return other, other_height
-    return plane, height
+    return RegionMap(edges, held, pull, local[:, :2] + powers @ lean).onto(plane, local[held, 2], fill)
 
 
 def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, ring: np.ndarray, band: np.ndarray,
@@ -276,8 +272,7 @@ def estimate_host(positions: np.ndarray, faces: np.ndarray, edges: np.ndarray, r
         start[held] = local[held, :2]
         plane, height = region_map.onto(start, local[held, 2], fill)
         if trust > 0 and (~held).sum() > 10:
-            plane, height = unleaned(plane, height, local, faces, edges, held, lift, pull + trust * LEAN_PULL * area,
-                                     area, fill)
+            plane, height = unleaned(plane, local, edges, held, lift, pull + trust * LEAN_PULL * area, area, fill)
         lying = held & ~ring  # where they lie on the plane, but the host's height under them: the VDM's 0 is the host
         height[lying] = fill.at(plane[lying])
         rest = np.concatenate([plane, height[:, None]], axis=1) @ frame  # back in the file's axes
