@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from shapes import gaussian_lobe, l_shape, leaning_bump
+from shapes import gaussian_lobe, l_shape, leaning_bump, remeshed
 from test_blender import blender_python
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
@@ -118,6 +118,18 @@ def test_a_re_tessellated_sculpt_gives_every_detail(sculpts):
         trip = stamped_back(sculpts, "sphere", h)
         print(f"decimated: {h.detail.name}, stamped back {trip['mean']:.4f} / {trip['max']:.4f} radii")
         assert trip["mean"] < ESTIMATED[0] and trip["max"] < ESTIMATED[1], (h.detail, trip)
+
+
+def test_a_remeshed_sculpt_gives_every_detail_and_none_extra(sculpts):
+    """Remeshed isotropically (edges 0.04 units, every vertex new): every detail found and picked.
+    A remesh leaves ring vertices with no triangle outside the ring, whose normal of the band is
+    none; they once made the lobe's ring look folded, so the lobe was left out."""
+    _, faces, sculpted = host_arrays(sculpts, "sphere")
+    harvested = vm.harvest(remeshed(sculpted.astype(np.float32), faces, edge=0.04), resolution=RESOLUTION)
+    matched(harvested, "sphere")
+    for h in harvested:  # the ell's is not yet within the bounds (docs/harvest.md)
+        trip = stamped_back(sculpts, "sphere", h)
+        print(f"remeshed: {h.detail.name}, stamped back {trip['mean']:.4f} / {trip['max']:.4f} radii")
 
 
 def truth(vdm_name: str) -> np.ndarray:

@@ -302,7 +302,10 @@ def estimated_host(positions: np.ndarray, mesh_faces: np.ndarray, edges: np.ndar
     band_ring = np.isin(np.flatnonzero(band), region.vertices[region.ring])
     normals = vertex_normals(positions, mesh_faces[band[mesh_faces].all(axis=1)])[band]
     facing = normals.sum(axis=0)
-    folds = bool((normals[band_ring] @ facing <= 0).any())  # the ring turns away from the band's own normal
+    # the ring turns away from the band's own normal (a ring vertex with no triangle in the band, as
+    # a remesh leaves some, has no normal of the band's and no say)
+    ring_normals = normals[band_ring]
+    folds = bool((ring_normals[(ring_normals != 0).any(axis=1)] @ facing <= 0).any())
     check_ring(fold if folds else None)  # a ring on a detail's flank turns away too: a crossing, if one is at rest
     if folds:
         raise InputError(fold)
