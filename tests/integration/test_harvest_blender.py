@@ -199,3 +199,29 @@ def _found(at, radius, brush):
     from vdm_mitsuba.fitting.harvest import Detail, Harvested
 
     return Harvested(Detail("picked", tuple(at), radius, 0.0, 0), brush)
+
+
+def test_the_radius_a_crossing_names_picks(sculpts):
+    """Picked at 0.8587 just off the ear's top: the first ring the search finds at rest (0.995)
+    is at rest alone (the band's misfit swings about its threshold as the band takes in other
+    vertices), and 0.995 was refused in turn; the radius named is one whose ring is at rest."""
+    import re
+
+    at = (-0.00558, 0.18017, 2.99458)
+    with pytest.raises(vm.InputError) as refused:
+        vm.pick(sculpts / "sphere_details.ply", at=at, radius=0.8587, resolution=64)
+    named = re.search(r"expected radius=([0-9.]+) or more", str(refused.value))
+    assert named, refused.value
+    vm.pick(sculpts / "sphere_details.ply", at=at, radius=float(named.group(1)), resolution=64)
+
+
+def test_a_ring_on_a_detail_with_no_ring_at_rest_beyond_it_is_a_crossing_not_a_fold(sculpts):
+    """Centred on the ear's flank at 0.8: the ring turns away on the ear, and every larger ring
+    crosses the ear, the L or the lobe up to the cap's border. The host does not fold (it was
+    said to); the crossing is said, with the base to pass."""
+    with pytest.raises(vm.InputError) as refused:
+        vm.pick(sculpts / "sphere_details.ply", at=(-0.577, -0.347, 2.923), radius=0.8, resolution=64)
+    assert str(refused.value).startswith("radius = 0.8: the ring at that radius crosses the detail around at "
+                                         "-0.577 -0.347 2.923 (the surface just outside it stands 0.8"), refused.value
+    assert str(refused.value).endswith("no larger radius within the mesh has a ring at rest; pass base=REST (the mesh "
+                                       "before the detail)"), refused.value

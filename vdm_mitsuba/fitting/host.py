@@ -207,7 +207,7 @@ def distrust(local: np.ndarray, faces: np.ndarray, edges: np.ndarray, fill: Heig
     plane, _ = alone.onto(flat, local[ring, 2], fill)
     misplaced = float(np.sqrt(((plane[known] - local[known, :2]) ** 2).sum(axis=1).mean()))
     kept = held[faces].all(axis=1)
-    if kept.all() or (~kept).sum() < 10:
+    if kept.all() or not kept.any() or (~kept).sum() < 10:  # no detail, or nothing around it to compare
         return ramp(misplaced, GRAPH_TRUSTED, GRAPH_DISTRUSTED)
     around = np.abs(signed_areas(local[faces[kept], :2])).sum()
     hole = abs(signed_areas(flat[faces]).sum()) - around

@@ -44,7 +44,7 @@ from .bake import UVError, bake_points, points_to_vdm, signed_areas
 from .frame import border_vertices
 from .host import BAND, Host, estimate_host
 from .mapping import topology_problem, worst_stretch
-from .ring import CROSSED, MOVED, SETTLED, band_misfit, resting_scale
+from .ring import CROSSED, FOLDED, LARGEST, MOVED, SETTLED, band_misfit, resting_scale
 
 
 class Welded(NamedTuple):
@@ -322,9 +322,11 @@ def check_ring(positions: np.ndarray, rest: np.ndarray | None, faces: np.ndarray
                region: Region, config: PickConfig, normals: np.ndarray | None = None, fold=None) -> None:
     """InputError when the region's ring is not at rest (vdm_mitsuba.fitting.ring): a radius whose
     ring crosses the detail, said with the smallest radius whose ring stays at rest (``normals``
-    (V, 3) the sculpt's vertex normals, without the base); ``fold`` (a line) instead where no larger
-    radius has a ring at rest and the ring folds. A selection's border is the artist's to choose,
-    and is not checked."""
+    (V, 3) the sculpt's vertex normals, without the base); ``fold`` (a line) instead where the ring
+    folds, no larger radius has a ring at rest and the band lies near the host its outer part
+    continues (ring.FOLDED: the host itself curves away; a ring on a detail's flank with no
+    resting ring beyond it, as among other details, is a crossing). A selection's border is the
+    artist's to choose, and is not checked."""
     if config.faces:
         return
     if rest is not None:
@@ -335,7 +337,8 @@ def check_ring(positions: np.ndarray, rest: np.ndarray | None, faces: np.ndarray
         pieces = connected_pieces(len(moved), triangle_edges(faces), moved)
         touched = np.unique(pieces[region.vertices[moved[region.vertices]]])
         reach = float(np.sqrt((rest[np.isin(pieces, touched) & moved] ** 2).sum(axis=1)).max())
-        scale, how = reach * (1 + SETTLED), f"the sculpt moved the base's vertices on it up to {reach:.3g} radii out"
+        larger = _round_up(reach * (1 + SETTLED) * config.radius)
+        how = f"the sculpt moved the base's vertices on it up to {reach:.3g} radii out"
     else:
         band = band_of(positions, faces, region)
         misfit = band_misfit(positions[band], normals[band])
@@ -351,19 +354,35 @@ def check_ring(positions: np.ndarray, rest: np.ndarray | None, faces: np.ndarray
             turned = normals[grown.vertices[grown.ring]] @ normals[band].sum(axis=0) <= 0  # as estimated_host's fold
             return not turned.any() and band_misfit(scaled[band], normals[band]) <= CROSSED
 
-        scale = resting_scale(at_rest)
+        larger = said_radius(at_rest, config.radius)
         how = f"the surface just outside it stands {misfit:.2g} radii off the host the band beyond continues"
-    if scale is None and fold is not None:
-        raise InputError(fold)
-    if scale is None:
+        if larger is None and fold is not None and misfit <= FOLDED:
+            raise InputError(fold)
+    if larger is None:
         said = Words("no larger radius within the mesh has a ring at rest; pass ", hint("base", text="REST"),
                      " (the mesh before the detail)")
     else:
-        larger = _round_up(scale * config.radius)
         said = Words("expected ", hint("radius", float(larger), larger), " or more, the smallest whose ring stays at "
                      "rest")
     raise InputError(Words(radius_given(config), f": the ring at that radius crosses the detail around at "
                            f"{_words(config.at)} ({how}); ", said))
+
+
+def said_radius(at_rest, radius: float) -> str | None:
+    """The radius a crossing names, as the CLI takes it (rounded up to 3 digits): the first whose
+    ring ``resting_scale`` finds at rest, if at rest itself once rounded; the band's misfit swings
+    about CROSSED as the band takes in other vertices, so a ring can be at rest alone among larger
+    ones that are not, and past such a one the search goes on. None: none up to LARGEST x ``radius``."""
+    start = 1.0
+    while start <= LARGEST:
+        found = resting_scale(lambda scale, start=start: at_rest(start * scale))
+        if found is None:
+            return None
+        said = _round_up(start * found * radius)
+        if at_rest(float(said) / radius):
+            return said
+        start = float(said) / radius
+    return None
 
 
 def _round_up(value: float) -> str:

@@ -17,6 +17,10 @@ from .heights import HELD_OUT, HeightFill
 from .host import FACING
 
 CROSSED = 1e-3  # radii: the band's inner part this far off the fill of its outer part is not at rest
+# radii: and no further off it where the ring folds, the host itself curves away (a tube of radius
+# 0.6 R: 0.0035); a ring on a detail's flank stands far further off (0.5 to 0.9 R on the L, the
+# ear and the lobe of tests/integration/test_harvest_blender.py's cap)
+FOLDED = 0.02
 MOVED = 1e-5  # radii: a ring vertex of the base moved this far by the sculpt is not at rest
 GROWTH, LARGEST = 1.05, 8.0  # the search for the radius at rest: steps of 5 %, up to 8 x the radius given
 SETTLED = 0.01  # and then halved until within 1 % of it
