@@ -41,9 +41,13 @@ def on_host(name: str, tilt: float) -> np.ndarray:
     return np.array([radius * np.sin(tilt), 0.2 if name.startswith("cylinder") else 0.0, radius * np.cos(tilt)])
 
 
-def brush_distance(a: np.ndarray, b: np.ndarray) -> dict:
-    """Symmetric surface distance of two brushes' displaced planes over their displaced regions (radii)."""
-    a_mesh, b_mesh = (vdm_to_vertices(a), grid_faces(len(a))), (vdm_to_vertices(b), grid_faces(len(b)))
+def brush_distance(a: np.ndarray, b: np.ndarray, scale: float = 1.0) -> dict:
+    """Symmetric surface distance of two brushes' displaced planes over their displaced regions, in
+    radii of ``b``; ``a`` picked at ``scale`` x ``b``'s radius is compared with ``b`` as that larger
+    brush holds it (vdm.at_radius)."""
+    if scale != 1.0:
+        b = at_radius(b, scale, len(a))
+    a_mesh, b_mesh = (scale * vdm_to_vertices(a), grid_faces(len(a))), (scale * vdm_to_vertices(b), grid_faces(len(b)))
     return symmetric_surface_distance(a_mesh, b_mesh, displaced_pixels(a), displaced_pixels(b))
 
 
@@ -413,9 +417,6 @@ def test_a_remeshed_sculpt_is_told_from_the_dabs_tessellation_and_gives_the_dabb
     sculpt, _ = stamp(rest, faces, truth, [Dab((0.0, 0.0, 0.0), 1.0)])
     remeshed = shapes.remeshed(sculpt, faces, percent=0.4)
     picked = vm.pick(remeshed, at=(0, 0, 0), radius=radius, resolution=resolution)
-    held = at_radius(truth, radius, resolution)  # the dabbed VDM as the larger brush holds it
-    found = symmetric_surface_distance((radius * vdm_to_vertices(picked.vdm), grid_faces(resolution)),
-                                       (radius * vdm_to_vertices(held), grid_faces(resolution)),
-                                       displaced_pixels(picked.vdm), displaced_pixels(held))
+    found = brush_distance(picked.vdm, truth, radius)
     print(f"remeshed to {len(remeshed[0])} vertices: {found['mean']:.4f} / {found['max']:.4f} radii")
     assert found["mean"] < MEAN and found["max"] < MAX, found

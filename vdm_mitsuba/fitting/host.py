@@ -206,15 +206,16 @@ def distrust(local: np.ndarray, faces: np.ndarray, edges: np.ndarray, fill: Heig
     flat = alone.flat(local[ring, :2])
     plane, _ = alone.onto(flat, local[ring, 2], fill)
     misplaced = float(np.sqrt(((plane[known] - local[known, :2]) ** 2).sum(axis=1).mean()))
+    graph = ramp(misplaced, GRAPH_TRUSTED, GRAPH_DISTRUSTED)
     kept = held[faces].all(axis=1)
     if kept.all() or not kept.any() or (~kept).sum() < 10:  # no detail, or nothing around it to compare
-        return ramp(misplaced, GRAPH_TRUSTED, GRAPH_DISTRUSTED)
+        return graph
     around = np.abs(signed_areas(local[faces[kept], :2])).sum()
     hole = abs(signed_areas(flat[faces]).sum()) - around
     stretch = 0.5 * np.linalg.norm(face_normals(local, faces[~kept]), axis=1).sum() / max(hole, 1e-30)
     density = ((~kept).sum() / max(hole, 1e-30)) / (kept.sum() / max(around, 1e-30))
     evened = 0.0 if stretch < 1.1 else np.log(max(density, 1.0)) / np.log(stretch)
-    return max(ramp(misplaced, GRAPH_TRUSTED, GRAPH_DISTRUSTED), ramp(evened, EVEN_TRUSTED, EVEN_DISTRUSTED))
+    return max(graph, ramp(evened, EVEN_TRUSTED, EVEN_DISTRUSTED))
 
 
 def unleaned(plane: np.ndarray, local: np.ndarray, edges: np.ndarray, held: np.ndarray, lift: np.ndarray,
