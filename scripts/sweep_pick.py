@@ -16,7 +16,6 @@ refusal at the named radius is the search's fault: it named a radius that does n
 import argparse
 import collections
 import json
-import re
 import subprocess
 import sys
 import tempfile
@@ -73,9 +72,9 @@ def sweep(mesh: Path, picks: list, resolution: int) -> collections.Counter:
                 tally["picked at the named radius" if named else "picked"] += 1
                 break
             except vm.InputError as err:
-                said = re.search(r"expected radius=([0-9.]+) or more", str(err))
-                if "crosses the detail" in str(err) and said and not named:
-                    radius = float(said.group(1))
+                said = [h.value for h in err.hints if h.keyword == "radius"]  # only a crossing names one
+                if said and not named:
+                    radius = float(said[0])
                     continue
                 kind = "crossing, no radius to name" if "crosses the detail" in str(err) and not named else "refused"
                 tally[kind + (" at the named radius" if named else "")] += 1

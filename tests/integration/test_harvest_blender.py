@@ -205,14 +205,12 @@ def test_the_radius_a_crossing_names_picks(sculpts):
     """Picked at 0.8587 just off the ear's top: the first ring the search finds at rest (0.995)
     is at rest alone (the band's misfit swings about its threshold as the band takes in other
     vertices), and 0.995 was refused in turn; the radius named is one whose ring is at rest."""
-    import re
-
     at = (-0.00558, 0.18017, 2.99458)
     with pytest.raises(vm.InputError) as refused:
         vm.pick(sculpts / "sphere_details.ply", at=at, radius=0.8587, resolution=64)
-    named = re.search(r"expected radius=([0-9.]+) or more", str(refused.value))
-    assert named, refused.value
-    vm.pick(sculpts / "sphere_details.ply", at=at, radius=float(named.group(1)), resolution=64)
+    named = [h.value for h in refused.value.hints if h.keyword == "radius"]
+    assert "crosses the detail" in str(refused.value) and named, refused.value
+    vm.pick(sculpts / "sphere_details.ply", at=at, radius=float(named[0]), resolution=64)
 
 
 def test_a_ring_on_a_detail_with_no_ring_at_rest_beyond_it_is_a_crossing_not_a_fold(sculpts):
